@@ -1,0 +1,398 @@
+"""The ``helideck`` command line: a thin layer over the library.
+
+Degrees at this edge, radians inside. Every command takes ``--preset NAME``
+or ``--config FILE`` and ``--json``. User errors print one line on stderr and
+exit with status 2; they never show a traceback.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Annotated, Any, Optional
+
+import typer
+
+from helideck.errors import HelideckError
+
+app = typer.Typer(
+    name="helideck",
+    help="Design, digital twin and control runtime for a 3-RPS motion-compensated helideck.",
+    add_completion=False,
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+)
+
+PresetOpt = Annotated[Optional[str], typer.Option("--preset", help="Shipped design preset (prototype, conventional).")]
+ConfigOpt = Annotated[Optional[Path], typer.Option("--config", help="Design TOML file.")]
+JsonOpt = Annotated[bool, typer.Option("--json", help="Print machine-readable JSON only.")]
+
+
+def _emit(obj: dict[str, Any]) -> None:
+    from helideck.io.report import to_jsonable
+
+    sys.stdout.write(json.dumps(to_jsonable(obj)) + "\n")
+
+
+def _pose_dict(pose) -> dict[str, float]:
+    return {
+        "x_m": float(pose[0]), "y_m": float(pose[1]), "z_m": float(pose[2]),
+        "roll_deg": math.degrees(pose[3]), "pitch_deg": math.degrees(pose[4]), "yaw_deg": math.degrees(pose[5]),
+    }
+
+
+def _finite(name: str, v: float | None) -> float | None:
+    from helideck.errors import check_finite
+
+    return None if v is None else check_finite(name, v)
+
+
+def _check_angles(design, roll_deg: float, pitch_deg: float) -> None:
+    """Angle limits in degrees, named as the CLI options."""
+    from helideck.errors import AngleLimitError
+
+    lim = design.limits
+    for name, v, m in (("--roll", roll_deg, lim.roll_max_rad), ("--pitch", pitch_deg, lim.pitch_max_rad)):
+        if abs(v) > math.degrees(m) * (1 + 1e-12):
+            raise AngleLimitError(name, v, f"within +-{math.degrees(m):.4g} deg")
+
+
+def _print_kv(title: str, rows: list[tuple[str, str]]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title=title, show_header=False)
+    t.add_column("quantity")
+    t.add_column("value", justify="right")
+    from rich.markup import escape
+
+    for k, v in rows:
+        t.add_row(escape(k), escape(v))
+    Console().print(t)
+
+
+@app.command()
+def ik(
+    roll: Annotated[float, typer.Option("--roll", help="Roll alpha [deg].")],
+    pitch: Annotated[float, typer.Option("--pitch", help="Pitch beta [deg].")],
+    z: Annotated[Optional[float], typer.Option("--z", help="Platform-centre height [m] (thesis model: p).")] = None,
+    model: Annotated[str, typer.Option("--model", help="exact | thesis")] = "exact",
+    preset: PresetOpt = None,
+    config: ConfigOpt = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """Inverse kinematics: leg lengths and the whole platform pose."""
+    from helideck.errors import ParameterError
+    from helideck.io.config import resolve_design
+    from helideck.kinematics import ExactKinematics
+    from helideck.kinematics.thesis import ThesisModel
+
+    roll = _finite("--roll", roll)
+    pitch = _finite("--pitch", pitch)
+    z = _finite("--z", z)
+    design = resolve_design(preset, config)
+    _check_angles(design, roll, pitch)
+    a, b = math.radians(roll), math.radians(pitch)
+    if model == "exact":
+        kin = ExactKinematics(design)
+        r = kin.ik(design.geometry.home_height_m if z is None else z, a, b)
+        lengths, pose, phi = r.lengths, r.pose, r.leg_angles
+    elif model == "thesis":
+        tm = ThesisModel(design)
+        if z is not None and z <= 0:
+            raise ParameterError("--z", z, "> 0 m")
+        L, pose = tm.ik(a, b, p=z)
+        lengths, phi = L, None
+    else:
+        raise ParameterError("--model", model, "'exact' or 'thesis'")
+    out = {"model": model, "lengths_m": [float(v) for v in lengths], "pose": _pose_dict(pose)}
+    if phi is not None:
+        out["leg_angles_deg"] = [math.degrees(v) for v in phi]
+    if as_json:
+        _emit(out)
+        return
+    rows = [(f"l{i + 1} [m]", f"{v:.6f}") for i, v in enumerate(lengths)]
+    rows += [(k, f"{v:.6f}") for k, v in out["pose"].items()]
+    if phi is not None:
+        rows += [(f"phi{i + 1} [deg]", f"{math.degrees(v):.4f}") for i, v in enumerate(phi)]
+    _print_kv(f"IK ({model}) - {design.name}", rows)
+
+
+@app.command()
+def fk(
+    lengths: Annotated[tuple[float, float, float], typer.Option("--lengths", help="l1 l2 l3 [m].")],
+    model: Annotated[str, typer.Option("--model", help="exact | thesis")] = "exact",
+    preset: PresetOpt = None,
+    config: ConfigOpt = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """Forward kinematics: pose and leg angles from the three leg lengths."""
+    import numpy as np
+
+    from helideck.errors import ParameterError
+    from helideck.io.config import resolve_design
+    from helideck.kinematics import ExactKinematics
+    from helideck.kinematics.thesis import ThesisModel
+
+    L = np.array([_finite(f"--lengths[{i + 1}]", v) for i, v in enumerate(lengths)])
+    design = resolve_design(preset, config)
+    kin = ExactKinematics(design)
+    if model == "exact":
+        r = kin.fk(L)
+        out = {"pose": _pose_dict(r.pose), "leg_angles_deg": [math.degrees(v) for v in r.leg_angles],
+               "iterations": r.iterations, "residual": r.residual}
+    elif model == "thesis":
+        kin._check_stroke(L)
+        tm = ThesisModel(design)
+        r = tm.fk(L, angles="signed")
+        centre = r.points.mean(axis=0)
+        pose = [centre[0], centre[1], centre[2], r.alpha, r.beta, 0.0]
+        out = {"pose": _pose_dict(pose), "leg_angles_deg": [math.degrees(v) for v in r.leg_angles],
+               "iterations": r.iterations, "residual": r.residual}
+    else:
+        raise ParameterError("--model", model, "'exact' or 'thesis'")
+    if as_json:
+        _emit(out)
+        return
+    rows = [(k, f"{v:.6f}") for k, v in out["pose"].items()]
+    rows += [(f"phi{i + 1} [deg]", f"{v:.4f}") for i, v in enumerate(out["leg_angles_deg"])]
+    rows += [("iterations", str(out["iterations"])), ("residual [m^2]", f"{out['residual']:.3e}")]
+    _print_kv(f"FK ({model}) - {design.name}", rows)
+
+
+@app.command()
+def statics(
+    mass: Annotated[float, typer.Option("--mass", help="Payload mass [kg].")],
+    roll: Annotated[float, typer.Option("--roll", help="Roll [deg].")] = 0.0,
+    pitch: Annotated[float, typer.Option("--pitch", help="Pitch [deg].")] = 0.0,
+    z: Annotated[Optional[float], typer.Option("--z", help="Platform-centre height [m].")] = None,
+    at: Annotated[Optional[tuple[float, float]], typer.Option("--at", help="Load point X Y on the platform [m].")] = None,
+    height: Annotated[float, typer.Option("--height", help="Load point height above the joint plane [m].")] = 0.0,
+    helicopter: Annotated[bool, typer.Option("--helicopter", help="Spread the mass over a scaled Panther gear.")] = False,
+    gear_scale: Annotated[float, typer.Option("--gear-scale", help="Gear length scale vs the AS565 Panther.")] = 0.2,
+    heading: Annotated[float, typer.Option("--heading", help="Helicopter heading on the deck [deg].")] = 0.0,
+    gravity: Annotated[float, typer.Option("--gravity", help="g [m/s^2].")] = 9.80665,
+    preset: PresetOpt = None,
+    config: ConfigOpt = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """Static actuator forces for a payload (or a parked helicopter) at a pose."""
+    from helideck.dynamics import Helicopter, gear_loads, payload_forces
+    from helideck.errors import check_positive
+    from helideck.io.config import resolve_design
+    from helideck.kinematics import ExactKinematics
+
+    mass = check_positive("--mass", mass)
+    roll, pitch, z = _finite("--roll", roll), _finite("--pitch", pitch), _finite("--z", z)
+    xy = (0.0, 0.0) if at is None else tuple(_finite(f"--at[{i + 1}]", v) for i, v in enumerate(at))
+    _finite("--height", height)
+    gravity = check_positive("--gravity", gravity)
+    design = resolve_design(preset, config)
+    _check_angles(design, roll, pitch)
+    kin = ExactKinematics(design)
+    r = kin.ik(design.geometry.home_height_m if z is None else z, math.radians(roll), math.radians(pitch))
+    out: dict[str, Any]
+    if helicopter:
+        heli = Helicopter.panther().scaled(gear_scale, mass)
+        gl = gear_loads(design.geometry, r.pose, heli, xy, math.radians(_finite("--heading", heading)),
+                        deck_height_m=height, gravity_m_s2=gravity)
+        out = {"forces_N": gl.statics.forces_N, "constraint_forces_N": gl.statics.constraint_N,
+               "tyre_loads_N": gl.normal_N, "tyre_points_m": gl.points_m_P, "lift_off": gl.lift_off,
+               "contact_area_m2": [p.area_m2 for p in gl.patches]}
+    else:
+        st = payload_forces(design.geometry, r.pose, mass, (xy[0], xy[1], height), gravity)
+        out = {"forces_N": st.forces_N, "constraint_forces_N": st.constraint_N}
+    out["pose"] = _pose_dict(r.pose)
+    out["lengths_m"] = r.lengths
+    if as_json:
+        _emit(out)
+        return
+    rows = [(f"F{i + 1} [N]", f"{v:.2f}") for i, v in enumerate(out["forces_N"])]
+    rows += [(f"lambda{i + 1} [N]", f"{v:.2f}") for i, v in enumerate(out["constraint_forces_N"])]
+    if helicopter:
+        rows += [(f"tyre {n} [N]", f"{v:.2f}") for n, v in zip(("FL", "FR", "RL", "RR"), out["tyre_loads_N"])]
+    _print_kv(f"Statics - {design.name}, {mass:g} kg", rows)
+
+
+@app.command()
+def workspace(
+    stroke: Annotated[Optional[float], typer.Option("--stroke", help="Stroke [m] (default: the usable stroke).")] = None,
+    no_angle_limits: Annotated[bool, typer.Option("--no-angle-limits", help="Show the stroke-limited set.")] = False,
+    n_z: Annotated[int, typer.Option("--n-z", help="Heights in the grid.")] = 9,
+    plot: Annotated[Optional[Path], typer.Option("--plot", help="Write a PNG of the alpha-beta ranges.")] = None,
+    preset: PresetOpt = None,
+    config: ConfigOpt = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """Reachable (z, alpha, beta) set and the alpha-beta range at each height (Fig. 5.6)."""
+    from helideck.io.config import resolve_design
+    from helideck.kinematics import ExactKinematics
+    from helideck.kinematics.mobility import THREE_RPS_LINKS, kutzbach_grubler, three_rps_joints
+    from helideck.kinematics.workspace import heave_range
+    from helideck.kinematics.workspace import workspace as ws_fn
+
+    design = resolve_design(preset, config)
+    kin = ExactKinematics(design)
+    s = design.limits.usable_stroke_m if stroke is None else _finite("--stroke", stroke)
+    w = ws_fn(kin, s, angle_limits=not no_angle_limits, n_z=n_z)
+    zlo, zhi = heave_range(kin, s)
+    rows = [{"z_m": r.z_m, "roll_min_deg": math.degrees(r.roll_min), "roll_max_deg": math.degrees(r.roll_max),
+             "pitch_min_deg": math.degrees(r.pitch_min), "pitch_max_deg": math.degrees(r.pitch_max),
+             "square_half_width_deg": math.degrees(r.square_half_width), "area_deg2": math.degrees(math.degrees(r.area_sr))}
+            for r in w.ranges()]
+    out = {"design": design.name, "stroke_m": s, "angle_limits": not no_angle_limits,
+           "heave_range_m": [zlo, zhi], "volume_m_rad2": w.volume,
+           "dof_kutzbach_grubler": kutzbach_grubler(THREE_RPS_LINKS, three_rps_joints()), "ranges": rows}
+    if plot is not None:
+        from helideck.io.atomic import write_bytes
+        from helideck.io.plots import workspace_png
+
+        write_bytes(plot, workspace_png({(design.name, s): w}, design.name))
+    if as_json:
+        _emit(out)
+        return
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title=f"Workspace - {design.name}, stroke {s:g} m, heave [{zlo:.4f}, {zhi:.4f}] m, DOF = {out['dof_kutzbach_grubler']}")
+    for c in ("z \\[m]", "roll min", "roll max", "pitch min", "pitch max", "square +-", "area \\[deg^2]"):
+        t.add_column(c, justify="right")
+    for r in rows:
+        t.add_row(*(f"{v:.4f}" if k == "z_m" else f"{v:.2f}" for k, v in r.items()))
+    Console().print(t)
+
+
+@app.command()
+def singularity(
+    z: Annotated[Optional[float], typer.Option("--z", help="Height of the map [m] (default home).")] = None,
+    span: Annotated[float, typer.Option("--span", help="Map half-width [deg].")] = 50.0,
+    n: Annotated[int, typer.Option("--n", help="Grid points per axis.")] = 81,
+    plot: Annotated[Optional[Path], typer.Option("--plot", help="Write a PNG map.")] = None,
+    preset: PresetOpt = None,
+    config: ConfigOpt = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """Singularity measures over the workspace and the nearest singular tilt."""
+    import numpy as np
+
+    from helideck.errors import ParameterError
+    from helideck.io.config import resolve_design
+    from helideck.kinematics import ExactKinematics
+    from helideck.kinematics.singularity import nearest_singularity, singularity_map
+
+    design = resolve_design(preset, config)
+    kin = ExactKinematics(design)
+    zz = design.geometry.home_height_m if z is None else _finite("--z", z)
+    if not (0 < _finite("--span", span) < 89):
+        raise ParameterError("--span", span, "within (0, 89) deg")
+    if n < 3:
+        raise ParameterError("--n", n, ">= 3")
+    grid = np.radians(np.linspace(-span, span, n))
+    m = singularity_map(kin, zz, grid, grid, design.limits.usable_stroke_m)
+    near = nearest_singularity(kin, zz)
+    inside = m.reachable & (np.abs(grid)[:, None] <= design.limits.roll_max_rad) & (
+        np.abs(grid)[None, :] <= design.limits.pitch_max_rad)
+    sel = {k: v[inside] for k, v in m.measures.items()}
+    out = {
+        "design": design.name, "z_m": zz,
+        "workspace": {
+            "wrench_sigma_min": float(np.min(sel["wrench_sigma_min"])),
+            "wrench_cond_max": float(np.max(sel["wrench_cond"])),
+            "constraint_sigma_min": float(np.min(sel["constraint_sigma_min"])),
+            "det_J_inv_rel_min": float(np.min(np.abs(sel["det_J_inv_rel"]))),
+            "det_A_norm_min": float(np.min(np.abs(sel["det_A_norm"]))),
+        },
+        "nearest_singularity": {"tilt_deg": math.degrees(near.tilt_rad),
+                                "direction_deg": math.degrees(near.direction_rad), "kind": near.kind},
+    }
+    if plot is not None:
+        from helideck.io.atomic import write_bytes
+        from helideck.io.plots import singularity_png
+
+        write_bytes(plot, singularity_png({design.name: m}))
+    if as_json:
+        _emit(out)
+        return
+    rows = [(k, f"{v:.4g}") for k, v in out["workspace"].items()]
+    rows += [("nearest singular tilt [deg]", f"{out['nearest_singularity']['tilt_deg']:.2f}"),
+             ("direction atan2(beta, alpha) [deg]", f"{out['nearest_singularity']['direction_deg']:.1f}"),
+             ("kind", near.kind)]
+    _print_kv(f"Singularity - {design.name}, z = {zz:.4f} m (inside the workspace)", rows)
+
+
+@app.command()
+def reproduce(
+    out: Annotated[Path, typer.Option("--out", help="Output directory.")] = Path("out/reproduce"),
+    as_json: JsonOpt = False,
+) -> None:
+    """Regenerate every thesis table of the kinematics issue: published, ours, difference."""
+    from rich.console import Console
+    from rich.progress import Progress
+
+    from helideck.io.config import resolve_design
+    from helideck.io.provenance import provenance
+    from helideck.io.report import write_reproduction
+    from helideck.studies.reproduce import reproduce_kinematics
+    from helideck.studies.table import fmt
+
+    console = Console(stderr=True)
+    with Progress(console=console, transient=True) as prog:
+        task = prog.add_task("computing", total=3)
+        proto = resolve_design("prototype", None)
+        conv = resolve_design("conventional", None)
+        rep = reproduce_kinematics(proto, conv)
+        prog.update(task, advance=1, description="writing tables")
+        prov = provenance({"presets": {"prototype": str(proto), "conventional": str(conv)}})
+        write_reproduction(out, rep, prov, progress=lambda s: prog.update(task, description=s))
+        prog.update(task, advance=2)
+    s = rep.summary
+    if as_json:
+        _emit({"out": str(out), "summary": s})
+        return
+    rows = [
+        ("Table 5.1 max |diff| [m] (<= 5e-5)", fmt(s["table_5_1_max_abs_diff_m"], 6)),
+        ("Table 5.2 max |diff| phi [deg] (<= 0.01)", fmt(s["table_5_2_max_abs_diff_phi_deg"], 4)),
+        ("Table 5.2 max |diff| alpha,beta [deg] (<= 0.02)", fmt(s["table_5_2_max_abs_diff_angle_deg"], 4)),
+        ("§4.6 F1..F3 [N] (2343.5)", ", ".join(f"{v:.2f}" for v in s["statics_F_N"])),
+        ("§4.7 contact area [in^2] (34.81)", fmt(s["tyre_area_in2_faithful"], 4)),
+        ("published IK: max angle error [deg]", fmt(s["published_ik_max_angle_error_deg"], 3)),
+        ("published IK: max centre error [mm]", fmt(s["published_ik_max_centre_error_mm"], 1)),
+    ]
+    for name, e in s["singularity"].items():
+        rows.append((f"{name}: singular inside workspace", "yes" if e["singular_in_workspace"] else "no"))
+        rows.append((f"{name}: nearest singular tilt [deg]", f"{e['nearest_singular_tilt_deg']:.1f}"))
+    _print_kv(f"helideck reproduce -> {out}", rows)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: run the app and turn user errors into one line and exit code 2."""
+    cmd = typer.main.get_command(app)
+    try:
+        cmd.main(args=argv if argv is not None else sys.argv[1:], prog_name="helideck", standalone_mode=False)
+    except HelideckError as exc:
+        sys.stderr.write(f"error: {exc}\n")
+        return 2
+    except typer.Exit as exc:
+        return int(exc.exit_code or 0)
+    except typer.Abort:
+        sys.stderr.write("error: aborted\n")
+        return 130
+    except typer.TyperException as exc:  # usage errors (bad or missing options)
+        msg = " ".join(exc.format_message().split())
+        sys.stderr.write(f"error: {msg}\n")
+        return 2
+    except KeyboardInterrupt:
+        sys.stderr.write("error: interrupted\n")
+        return 130
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
+
+
+def entry() -> None:
+    """Console-script wrapper."""
+    sys.exit(main())

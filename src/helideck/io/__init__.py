@@ -1,0 +1,1 @@
+"""Layer 8: file I/O, reports and plots."""

@@ -1,0 +1,131 @@
+"""Figures of the kinematics reproduction (matplotlib imported lazily, Agg backend)."""
+
+from __future__ import annotations
+
+import io
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover
+    from helideck.kinematics.singularity import SingularityMap
+    from helideck.kinematics.workspace import Workspace
+    from helideck.studies.reproduce import Discrepancy
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _png(fig) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=130, bbox_inches="tight")
+    _plt().close(fig)
+    return buf.getvalue()
+
+
+def _box(ax, lim_deg: float = 15.0) -> None:
+    ax.plot([-lim_deg, lim_deg, lim_deg, -lim_deg, -lim_deg], [-lim_deg, -lim_deg, lim_deg, lim_deg, -lim_deg],
+            "k--", lw=0.8, label=f"+-{lim_deg:g} deg limits")
+
+
+def discrepancy_png(dis: "Discrepancy") -> bytes:
+    plt = _plt()
+    a = np.degrees(dis.alpha_rad)
+    b = np.degrees(dis.beta_rad)
+    fig, axs = plt.subplots(1, 3, figsize=(14, 4.2), constrained_layout=True)
+    fields = [
+        (np.degrees(dis.d_alpha), "alpha: mechanism - requested [deg]", "RdBu_r"),
+        (np.degrees(dis.d_beta), "beta: mechanism - requested [deg]", "RdBu_r"),
+        (1000 * np.linalg.norm(dis.d_pos, axis=-1), "|centre: mechanism - eq. (4.7)| [mm]", "viridis"),
+    ]
+    for ax, (F, title, cmap) in zip(axs, fields):
+        if cmap == "RdBu_r":
+            v = float(np.nanmax(np.abs(F)))
+            im = ax.pcolormesh(b, a, F, cmap=cmap, vmin=-v, vmax=v, shading="auto")
+        else:
+            im = ax.pcolormesh(b, a, F, cmap=cmap, shading="auto")
+        ax.set_xlabel("pitch beta [deg]")
+        ax.set_ylabel("roll alpha [deg]")
+        ax.set_title(title, fontsize=10)
+        ax.set_aspect("equal")
+        fig.colorbar(im, ax=ax, shrink=0.85)
+    fig.suptitle("Published IK (4.7)-(4.11) driven into the real mechanism (exact FK of its leg lengths)")
+    return _png(fig)
+
+
+def workspace_png(wss: dict[tuple[str, float], "Workspace"], design: str) -> bytes:
+    plt = _plt()
+    strokes = sorted(s for (d, s) in wss if d == design)
+    fig, axs = plt.subplots(1, len(strokes), figsize=(6 * len(strokes), 5.2), constrained_layout=True)
+    axs = np.atleast_1d(axs)
+    for ax, s in zip(axs, strokes):
+        w = wss[(design, s)]
+        a = np.degrees(w.alpha_rad)
+        b = np.degrees(w.beta_rad)
+        cmap = plt.get_cmap("viridis")
+        ks = [k for k in range(w.z_m.size) if w.mask[k].any()]
+        for j, k in enumerate(ks):
+            col = cmap(j / max(1, len(ks) - 1))
+            ax.contour(b, a, w.mask[k].astype(float), levels=[0.5], colors=[col], linewidths=1.4)
+            ax.plot([], [], color=col, label=f"z = {w.z_m[k]:.3f} m")
+        _box(ax)
+        ax.set_xlabel("pitch beta [deg]")
+        ax.set_ylabel("roll alpha [deg]")
+        ax.set_title(f"{design}: reachable alpha-beta per height, stroke {s:.2f} m", fontsize=10)
+        ax.set_aspect("equal")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="upper right")
+    return _png(fig)
+
+
+def singularity_png(maps: dict[str, "SingularityMap"]) -> bytes:
+    plt = _plt()
+    fig, axs = plt.subplots(1, len(maps), figsize=(6.2 * len(maps), 5.2), constrained_layout=True)
+    axs = np.atleast_1d(axs)
+    vmax = max(float(np.nanmax(m.measures["wrench_sigma_min"])) for m in maps.values())
+    for ax, (name, m) in zip(axs, maps.items()):
+        a = np.degrees(m.alpha_rad)
+        b = np.degrees(m.beta_rad)
+        F = m.measures["wrench_sigma_min"]
+        im = ax.pcolormesh(b, a, F, cmap="magma", vmin=0, vmax=vmax, shading="auto")
+        ax.contour(b, a, np.nan_to_num(F, nan=0.0), levels=[0.05], colors="cyan", linewidths=1.0)
+        det = m.measures["det_J_inv_rel"]
+        ax.contour(b, a, np.nan_to_num(det, nan=0.0), levels=[0.0], colors="red", linewidths=1.0)
+        ax.contour(b, a, m.reachable.astype(float), levels=[0.5], colors="white", linewidths=1.2, linestyles=":")
+        _box(ax)
+        ax.set_title(f"{name}: sigma_min of the scaled wrench matrix, z = {m.z_m:.4f} m", fontsize=10)
+        ax.set_xlabel("pitch beta [deg]")
+        ax.set_ylabel("roll alpha [deg]")
+        ax.set_aspect("equal")
+        ax.plot([], [], "c-", label="sigma_min = 0.05")
+        ax.plot([], [], "r-", label="det J_inv = 0")
+        ax.plot([], [], "w:", label="stroke 0.27 m boundary")
+        ax.legend(fontsize=7, loc="lower left", facecolor="0.6")
+        fig.colorbar(im, ax=ax, shrink=0.85)
+    return _png(fig)
+
+
+def table_diff_png(rows: list[tuple[int, str, float]], title: str, tol: float, unit: str) -> bytes:
+    """Bar chart of ``(row, name, diff)`` with the acceptance band."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(9, 3.6), constrained_layout=True)
+    labels = [f"{r}:{n}" for r, n, _ in rows]
+    vals = [d for _, _, d in rows]
+    ax.bar(range(len(vals)), vals, color=["tab:red" if abs(v) > tol else "tab:blue" for v in vals])
+    ax.axhspan(-tol, tol, color="0.85", zorder=0, label=f"acceptance +-{tol:g} {unit}")
+    ax.set_xticks(range(len(vals)), labels, rotation=90, fontsize=7)
+    ax.set_ylabel(f"ours - published [{unit}]")
+    ax.set_title(title, fontsize=10)
+    ax.legend(fontsize=8)
+    return _png(fig)
+
+
+__all__ = ["discrepancy_png", "workspace_png", "singularity_png", "table_diff_png"]
+_ = math

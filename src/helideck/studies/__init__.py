@@ -1,0 +1,1 @@
+"""Layer 7: scenarios and studies (pure computations that return tables and data)."""
