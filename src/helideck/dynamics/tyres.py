@@ -6,7 +6,8 @@ Assumptions, stated once:
   normal tyre loads vary linearly over the contact plane (the least-squares
   distribution of a statically indeterminate four-point support);
 * the in-plane share of the weight on an inclined deck is carried by tyre
-  friction, equally by every tyre;
+  friction, equally by every tyre, plus the least-norm tangential pattern
+  that balances the yaw moment (so the helicopter is in full equilibrium);
 * the contact patch is the "1.6 ellipse" of US Army Corps of Engineers
   report S-77-1 as quoted by the thesis (4.41)-(4.42): major axis = 1.6 x
   minor axis, area = load / inflation pressure (4.40).
@@ -184,7 +185,12 @@ def gear_loads(
     rhs = np.array([-weight_H[2], -M_H[0], M_H[1]])
     coef = np.linalg.solve(Aeq @ Phi, rhs)
     N = Phi @ coef
+    # friction: equal shares of the in-plane weight, plus the least-norm tangential
+    # pattern k (e_z x rho_j) that balances the yaw moment
     T_H = np.tile(-np.array([weight_H[0], weight_H[1], 0.0]) / 4.0, (4, 1))
+    ez_x_rho = np.stack([-rho[:, 1], rho[:, 0], np.zeros(4)], axis=1)
+    yaw = np.cross(rho, T_H).sum(axis=0)[2] + M_H[2]
+    T_H = T_H - (yaw / np.sum(rho[:, :2] ** 2)) * ez_x_rho
     pts_P = origin_P + rho @ R_PH.T
     loads = []
     for j in range(4):

@@ -1,6 +1,6 @@
 """Numba kernels of the exact 3-RPS kinematics (private; see ``exact.py``).
 
-The geometry is packed into one ``(20, 3)`` float64 array ``G`` (built by
+The geometry is packed into one ``(22, 3)`` float64 array ``G`` (built by
 :func:`pack_geometry`) so that the kernels take plain arrays and compile once
 for every design:
 
@@ -16,6 +16,8 @@ rows  content
 15-17 ``M_P^{-1}`` with ``M_P = [b1-b3, b2-b3, (b1-b3)x(b2-b3)]``
 18    ``[l_min, l_max, H]`` leg range checked by FK [m]
 19    centroid of the ``b_i`` in P [m]
+20    home leg lengths [m] (level pose at home height)
+21    home leg angles ``phi_i`` [rad]
 ====  =====================================================
 
 Status codes are those of :class:`helideck.kinematics.exact.Status`.
@@ -37,36 +39,6 @@ WRONG_MODE = 4
 NONFINITE = 5
 
 _PAIRS = ((0, 1), (1, 2), (2, 0))  # f1: B1B2, f2: B2B3, f3: B3B1 as in (4.12)
-
-
-def pack_geometry(a: np.ndarray, b: np.ndarray, u: np.ndarray, l_min: float, l_max: float) -> np.ndarray:
-    """Pack the joint layout into the kernel array ``G``."""
-    a = np.asarray(a, float)
-    b = np.asarray(b, float)
-    u = np.asarray(u, float)
-    w = np.stack([-u[:, 1], u[:, 0], np.zeros(3)], axis=1)
-    U = u[:, :2]
-    Upinv = np.linalg.pinv(U)
-    # left null vector of U (3x2): last left-singular vector
-    uu, _, _ = np.linalg.svd(U)
-    n = uu[:, 2]
-    MP = np.stack([b[0] - b[2], b[1] - b[2], np.cross(b[0] - b[2], b[1] - b[2])], axis=1)
-    G = np.zeros((20, 3))
-    G[0:3] = a
-    G[3:6] = b
-    G[6:9] = u
-    G[9:12] = w
-    G[12:14] = Upinv
-    G[14] = n
-    G[15:18] = np.linalg.inv(MP)
-    G[18] = (l_min, l_max, np.linalg.norm(a[0]))
-    G[19] = b.mean(axis=0)
-    return G
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def _wrap(x):
-    return math.atan2(math.sin(x), math.cos(x))
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -352,15 +324,44 @@ def pose_from_points(G, work, pose):
     return OK
 
 
+@njit(cache=True, nogil=True, error_model="numpy")
+def _continuation(G, lengths, phi, tol, max_iter, work):
+    """Follow the working assembly branch from the home pose to ``lengths``.
+
+    Starts at the home leg lengths and angles (``G[20]``, ``G[21]``) and marches
+    the lengths along a straight path in 16 steps, each Newton warm-started
+    from the last. Returns ``(status, iterations)``.
+    """
+    l_k = np.empty(3)
+    for i in range(3):
+        phi[i] = G[21, i]
+        l_k[i] = G[20, i]
+    total, res = _newton(G, l_k, phi, tol, max_iter, work)
+    if not (res <= tol):
+        work[10] = res
+        return NOT_CONVERGED, total
+    nstep = 16
+    for k in range(1, nstep + 1):
+        t = k / nstep
+        for i in range(3):
+            l_k[i] = (1.0 - t) * G[20, i] + t * lengths[i]
+        it, res = _newton(G, l_k, phi, tol, max_iter, work)
+        total += it
+        if not (res <= tol):
+            work[10] = res
+            return NO_ASSEMBLY, total
+    work[10] = res
+    return OK, total
+
+
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def fk_one(G, lengths, phi, pose, check_stroke, tol, max_iter, work):
     """Exact FK of one set of leg lengths, warm-started from ``phi`` (updated in place).
 
     ``work`` (>= 11 floats) receives the joint centres (0:9), the iteration
-    count (9) and the residual [m^2] (10).
-    If Newton fails from the given start, the solve is repeated by
-    continuation from the home pose (``phi = pi/2``) along a straight path in
-    leg-length space, which follows the home assembly branch.
+    count (9) and the residual [m^2] (10). If Newton fails from the given
+    start, or lands outside the working assembly mode, the solve is repeated
+    by :func:`_continuation`, which follows the home branch.
     """
     for i in range(3):
         if not math.isfinite(lengths[i]):
@@ -370,36 +371,16 @@ def fk_one(G, lengths, phi, pose, check_stroke, tol, max_iter, work):
             if lengths[i] < G[18, 0] or lengths[i] > G[18, 1]:
                 return STROKE
     it, res = _newton(G, lengths, phi, tol, max_iter, work)
-    total = it
-    if not (res <= tol):
-        # continuation from home: march the lengths from the home solution
-        l_home = np.empty(3)
-        l_k = np.empty(3)
-        for i in range(3):
-            phi[i] = 0.5 * math.pi
-        # home lengths: legs vertical above A_i to the platform triangle is not
-        # exact for every design, so start from a converged solve at the midpoint
-        for i in range(3):
-            l_home[i] = 0.5 * (G[18, 0] + G[18, 1])
-        it, res = _newton(G, l_home, phi, tol, max_iter, work)
-        total += it
-        if not (res <= tol):
-            work[9] = total
+    if res <= tol:
+        st = pose_from_points(G, work, pose)
+        if st == OK:
+            work[9] = it
             work[10] = res
-            return NOT_CONVERGED
-        nstep = 16
-        for k in range(1, nstep + 1):
-            t = k / nstep
-            for i in range(3):
-                l_k[i] = (1.0 - t) * l_home[i] + t * lengths[i]
-            it, res = _newton(G, l_k, phi, tol, max_iter, work)
-            total += it
-            if not (res <= tol):
-                work[9] = total
-                work[10] = res
-                return NO_ASSEMBLY
-    work[9] = total
-    work[10] = res
+            return OK
+    st, it2 = _continuation(G, lengths, phi, tol, max_iter, work)
+    work[9] = it + it2
+    if st != OK:
+        return st
     return pose_from_points(G, work, pose)
 
 
@@ -443,3 +424,39 @@ def leg_angles(G, pose, phi):
 def leg_angles_batch(G, pose, phi):
     for k in range(pose.shape[0]):
         leg_angles(G, pose[k], phi[k])
+
+
+def pack_geometry(
+    a: np.ndarray, b: np.ndarray, u: np.ndarray, l_min: float, l_max: float, home_height: float
+) -> np.ndarray:
+    """Pack the joint layout into the kernel array ``G`` (home pose solved here by IK)."""
+    a = np.asarray(a, float)
+    b = np.asarray(b, float)
+    u = np.asarray(u, float)
+    w = np.stack([-u[:, 1], u[:, 0], np.zeros(3)], axis=1)
+    U = u[:, :2]
+    Upinv = np.linalg.pinv(U)
+    # left null vector of U (3x2): last left-singular vector
+    uu, _, _ = np.linalg.svd(U)
+    n = uu[:, 2]
+    MP = np.stack([b[0] - b[2], b[1] - b[2], np.cross(b[0] - b[2], b[1] - b[2])], axis=1)
+    G = np.zeros((22, 3))
+    G[0:3] = a
+    G[3:6] = b
+    G[6:9] = u
+    G[9:12] = w
+    G[12:14] = Upinv
+    G[14] = n
+    G[15:18] = np.linalg.inv(MP)
+    G[18] = (l_min, l_max, np.linalg.norm(a[0]))
+    G[19] = b.mean(axis=0)
+    pose = np.empty(6)
+    lengths = np.empty(3)
+    phi = np.full(3, 0.5 * np.pi)
+    if ik_one(G, home_height, 0.0, 0.0, pose, lengths) == OK:
+        leg_angles(G, pose, phi)
+        G[20] = lengths
+    else:  # no level assembly at home height: anchor at mid-stroke, vertical legs
+        G[20] = 0.5 * (l_min + l_max)
+    G[21] = phi
+    return G

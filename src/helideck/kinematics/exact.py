@@ -135,11 +135,11 @@ class ExactKinematics:
     def __init__(self, design: Design, *, tol: float = 4e-14, max_iter: int = 40) -> None:
         self.design = design
         g, lim = design.geometry, design.limits
-        self._G = K.pack_geometry(g.a_B, g.b_P, g.u_B, lim.leg_min_m, lim.leg_max_m)
+        self._G = K.pack_geometry(g.a_B, g.b_P, g.u_B, lim.leg_min_m, lim.leg_max_m, g.home_height_m)
         self._G.setflags(write=False)
         self.tol = float(tol) * g.base_radius_m**2
         self.max_iter = int(max_iter)
-        self._phi_home = np.full(3, 0.5 * math.pi)
+        self._phi_home = np.array(self._G[21])
 
     # ------------------------------------------------------------------ IK
     def ik(self, z: float, alpha: float, beta: float, *, check_limits: bool = True) -> IKResult:
@@ -302,7 +302,7 @@ class WarmFK:
 
     def __init__(self, kin: ExactKinematics) -> None:
         self._G = kin._G
-        self._phi = np.full(3, 0.5 * math.pi)
+        self._phi = np.array(kin._G[21])
         self._pose = np.empty(6)
         self._l = np.empty(3)
         self._info = np.empty(11)
@@ -316,7 +316,7 @@ class WarmFK:
     def solve(self, lengths: np.ndarray) -> np.ndarray:
         st = K.fk_one(self._G, lengths, self._phi, self._pose, True, self._tol, self._max_iter, self._info)
         if st != 0:
-            self._phi[:] = 0.5 * math.pi
+            self._phi[:] = self._G[21]
             raise UnreachablePoseError(f"lengths {np.asarray(lengths).tolist()} m: {STATUS_MESSAGES[Status(st)]}")
         return self._pose
 

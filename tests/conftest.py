@@ -1,0 +1,56 @@
+import math
+
+import numpy as np
+import pytest
+
+from helideck.kinematics import ExactKinematics
+from helideck.params import load_preset
+
+
+@pytest.fixture(scope="session")
+def proto():
+    return load_preset("prototype")
+
+
+@pytest.fixture(scope="session")
+def conv():
+    return load_preset("conventional")
+
+
+@pytest.fixture(scope="session")
+def kin(proto):
+    return ExactKinematics(proto)
+
+
+@pytest.fixture(scope="session")
+def kin_conv(conv):
+    return ExactKinematics(conv)
+
+
+@pytest.fixture(scope="session", params=["prototype", "conventional"])
+def any_kin(request):
+    return ExactKinematics(load_preset(request.param))
+
+
+def random_workspace_poses(kin, n, seed=42, stroke=None):
+    """Seeded (z, alpha, beta) uniformly over the box around the workspace, kept if reachable.
+
+    Both signs of every angle are covered by construction (symmetric box).
+    """
+    from helideck.kinematics.workspace import heave_range, reachable
+
+    rng = np.random.default_rng(seed)
+    zlo, zhi = heave_range(kin, stroke)
+    lim = kin.design.limits
+    q = np.column_stack([
+        rng.uniform(zlo, zhi, 3 * n),
+        rng.uniform(-lim.roll_max_rad, lim.roll_max_rad, 3 * n),
+        rng.uniform(-lim.pitch_max_rad, lim.pitch_max_rad, 3 * n),
+    ])
+    q = q[reachable(kin, q, stroke)][:n]
+    assert q.shape[0] == n, "box too sparse for the requested sample"
+    return q
+
+
+def rad(d):
+    return math.radians(d)
