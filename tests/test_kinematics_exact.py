@@ -55,6 +55,7 @@ def test_helideck_parasitic_motion_closed_form(kin):
     assert res.pose[:, 1] == pytest.approx(-h * np.sin(a) * np.sin(b), abs=1e-15)
 
 
+@pytest.mark.filterwarnings("ignore:The iteration is not making good progress")
 def test_conventional_parasitic_motion_vs_fsolve(kin_conv):
     """Second method: scipy fsolve on the three revolute constraints in (x, y, gamma)."""
     g = kin_conv.design.geometry

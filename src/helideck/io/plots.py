@@ -73,7 +73,11 @@ def workspace_png(wss: dict[tuple[str, float], "Workspace"], design: str) -> byt
         ks = [k for k in range(w.z_m.size) if w.mask[k].any()]
         for j, k in enumerate(ks):
             col = cmap(j / max(1, len(ks) - 1))
-            ax.contour(b, a, w.mask[k].astype(float), levels=[0.5], colors=[col], linewidths=1.4)
+            field = w.margin_m[k] if w.margin_m is not None else w.mask[k].astype(float) - 0.5
+            if np.nanmax(field) > 0:
+                ax.contour(b, a, np.nan_to_num(field, nan=-1.0), levels=[0.0], colors=[col], linewidths=1.4)
+            else:
+                ax.plot([0], [0], ".", color=col)
             ax.plot([], [], color=col, label=f"z = {w.z_m[k]:.3f} m")
         _box(ax)
         ax.set_xlabel("pitch beta [deg]")
@@ -98,7 +102,8 @@ def singularity_png(maps: dict[str, "SingularityMap"]) -> bytes:
         ax.contour(b, a, np.nan_to_num(F, nan=0.0), levels=[0.05], colors="cyan", linewidths=1.0)
         det = m.measures["det_J_inv_rel"]
         ax.contour(b, a, np.nan_to_num(det, nan=0.0), levels=[0.0], colors="red", linewidths=1.0)
-        ax.contour(b, a, m.reachable.astype(float), levels=[0.5], colors="white", linewidths=1.2, linestyles=":")
+        ax.contour(b, a, m.reachable.astype(float), levels=[0.5], colors="white", linewidths=1.2,
+                   linestyles=":")
         _box(ax)
         ax.set_title(f"{name}: sigma_min of the scaled wrench matrix, z = {m.z_m:.4f} m", fontsize=10)
         ax.set_xlabel("pitch beta [deg]")

@@ -38,6 +38,9 @@ NOT_CONVERGED = 3
 WRONG_MODE = 4
 NONFINITE = 5
 
+#: Newton step [rad] below which the solve is accepted with a first-order update.
+STEP_TOL = 3e-9
+
 _PAIRS = ((0, 1), (1, 2), (2, 0))  # f1: B1B2, f2: B2B3, f3: B3B1 as in (4.12)
 
 
@@ -272,6 +275,36 @@ def _newton(G, lengths, phi, tol, max_iter, work):
         p1 += dp2
         p2 += dp3
         it += 1
+        if big < STEP_TOL:
+            # Quadratic convergence: after a step this small the error is O(big^2)
+            # (~1e-17 rad), so move the points to first order instead of paying
+            # another trigonometric evaluation, and report their exact residual.
+            B0x += dp1 * t0x
+            B0y += dp1 * t0y
+            B0z += dp1 * t0z
+            B1x += dp2 * t1x
+            B1y += dp2 * t1y
+            B1z += dp2 * t1z
+            B2x += dp3 * t2x
+            B2y += dp3 * t2y
+            B2z += dp3 * t2z
+            e01 = (B0x - B1x) ** 2 + (B0y - B1y) ** 2 + (B0z - B1z) ** 2 - s01
+            e12 = (B1x - B2x) ** 2 + (B1y - B2y) ** 2 + (B1z - B2z) ** 2 - s12
+            e20 = (B2x - B0x) ** 2 + (B2y - B0y) ** 2 + (B2z - B0z) ** 2 - s20
+            res = max(abs(e01), max(abs(e12), abs(e20)))
+            phi[0] = p0
+            phi[1] = p1
+            phi[2] = p2
+            work[0] = B0x
+            work[1] = B0y
+            work[2] = B0z
+            work[3] = B1x
+            work[4] = B1y
+            work[5] = B1z
+            work[6] = B2x
+            work[7] = B2y
+            work[8] = B2z
+            return it, res
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")

@@ -95,6 +95,7 @@ class Workspace:
     alpha_rad: np.ndarray
     beta_rad: np.ndarray
     mask: np.ndarray  # (nz, na, nb)
+    margin_m: np.ndarray | None = None  # (nz, na, nb) min stroke margin of the three legs [m]; < 0 outside
 
     @property
     def volume(self) -> float:
@@ -159,4 +160,9 @@ def workspace(
     Z, A, B = np.meshgrid(z_m, alpha_rad, beta_rad, indexing="ij")
     q = np.column_stack([Z.ravel(), A.ravel(), B.ravel()])
     mask = reachable(kin, q, s, angle_limits=angle_limits).reshape(Z.shape)
-    return Workspace(kin.design.name, s, angle_limits, np.asarray(z_m), alpha_rad, beta_rad, mask)
+    res = kin.ik_batch(q)
+    lo, hi = lim.leg_range_m(s)
+    margin = np.min(np.minimum(res.lengths - lo, hi - res.lengths), axis=1)
+    margin[res.status != Status.OK] = np.nan
+    return Workspace(kin.design.name, s, angle_limits, np.asarray(z_m), alpha_rad, beta_rad, mask,
+                     margin.reshape(Z.shape))
