@@ -17,12 +17,16 @@ from helideck.studies.table import Table, fmt
 __all__ = ["table_markdown", "table_csv", "write_tables", "to_jsonable", "write_reproduction"]
 
 
+def _cell(s: str) -> str:
+    return s.replace("|", "\\|")
+
+
 def table_markdown(t: Table) -> str:
     lines = [f"### {t.title}", ""]
-    lines.append("| " + " | ".join(t.columns) + " |")
+    lines.append("| " + " | ".join(_cell(c) for c in t.columns) + " |")
     lines.append("|" + "|".join("---" for _ in t.columns) + "|")
     for r in t.rows:
-        lines.append("| " + " | ".join(fmt(v, t.digits) for v in r) + " |")
+        lines.append("| " + " | ".join(_cell(fmt(v, t.digits)) for v in r) + " |")
     lines.append("")
     if t.source:
         lines.append(f"Source: {t.source}")
