@@ -172,10 +172,16 @@ def test_reproduce_writes_every_table(tmp_path, capsys):
     assert s["table_5_2_max_abs_diff_phi_deg"] <= 0.01
     assert s["table_5_2_max_abs_diff_angle_deg"] <= 0.02
     for key in ("table_5_1_ik", "table_5_2_fk", "statics_4_6", "tyre_4_7", "mobility_4_2",
-                "discrepancy_published_ik", "workspace_5_3", "singularity_verdict"):
+                "discrepancy_published_ik", "workspace_5_3", "singularity_verdict", "helicopter_loads"):
         assert (out / "tables" / f"{key}.md").exists() and (out / "tables" / f"{key}.csv").exists()
     for fig in ("discrepancy.png", "singularity.png", "workspace_prototype.png", "table_5_2_diff.png"):
         assert (out / "figures" / fig).stat().st_size > 5000
     summary = json.loads((out / "summary.json").read_text())
     assert summary["provenance"]["versions"]["numpy"]
     assert not list(out.rglob("*.part"))
+
+
+def test_reproduce_refuses_a_non_thesis_layout(capsys, tmp_path):
+    rc, out, err = run(capsys, "reproduce", "--preset", "conventional", "--out", str(tmp_path / "r"))
+    assert rc == 2 and err.startswith("error: orientation = 'radial'") and err.count("\n") == 1
+    assert not (tmp_path / "r").exists()

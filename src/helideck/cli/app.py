@@ -325,9 +325,15 @@ def singularity(
 @app.command()
 def reproduce(
     out: Annotated[Path, typer.Option("--out", help="Output directory.")] = Path("out/reproduce"),
+    preset: PresetOpt = None,
+    config: ConfigOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
-    """Regenerate every thesis table of the kinematics issue: published, ours, difference."""
+    """Regenerate every thesis table of the kinematics issue: published, ours, difference.
+
+    The design (default: prototype) must have the thesis's layout; it is compared with its
+    radial-plane counterpart.
+    """
     from rich.console import Console
     from rich.progress import Progress
 
@@ -340,8 +346,13 @@ def reproduce(
     console = Console(stderr=True)
     with Progress(console=console, transient=True) as prog:
         task = prog.add_task("computing", total=3)
-        proto = resolve_design("prototype", None)
-        conv = resolve_design("conventional", None)
+        proto = resolve_design(preset, config)
+        if proto.name == "prototype" and config is None:
+            conv = resolve_design("conventional", None)
+        else:
+            from helideck.studies.reproduce import radial_counterpart
+
+            conv = radial_counterpart(proto)
         rep = reproduce_kinematics(proto, conv)
         prog.update(task, advance=1, description="writing tables")
         prov = provenance({"presets": {"prototype": str(proto), "conventional": str(conv)}})

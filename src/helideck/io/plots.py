@@ -90,30 +90,43 @@ def workspace_png(wss: dict[tuple[str, float], "Workspace"], design: str) -> byt
 
 
 def singularity_png(maps: dict[str, "SingularityMap"]) -> bytes:
+    """Rows: sigma_min of the scaled wrench matrix, its condition number, det J_inv / home."""
+    from matplotlib.colors import LogNorm, TwoSlopeNorm
+
     plt = _plt()
-    fig, axs = plt.subplots(1, len(maps), figsize=(6.2 * len(maps), 5.2), constrained_layout=True)
-    axs = np.atleast_1d(axs)
+    names = list(maps)
+    fig, axs = plt.subplots(3, len(names), figsize=(6.2 * len(names), 15.5), constrained_layout=True, squeeze=False)
     vmax = max(float(np.nanmax(m.measures["wrench_sigma_min"])) for m in maps.values())
-    for ax, (name, m) in zip(axs, maps.items()):
+    for j, name in enumerate(names):
+        m = maps[name]
         a = np.degrees(m.alpha_rad)
         b = np.degrees(m.beta_rad)
-        F = m.measures["wrench_sigma_min"]
-        im = ax.pcolormesh(b, a, F, cmap="magma", vmin=0, vmax=vmax, shading="auto")
-        ax.contour(b, a, np.nan_to_num(F, nan=0.0), levels=[0.05], colors="cyan", linewidths=1.0)
+        sig = m.measures["wrench_sigma_min"]
+        cond = np.clip(m.measures["wrench_cond"], 1.0, 1e4)
         det = m.measures["det_J_inv_rel"]
-        ax.contour(b, a, np.nan_to_num(det, nan=0.0), levels=[0.0], colors="red", linewidths=1.0)
-        ax.contour(b, a, m.reachable.astype(float), levels=[0.5], colors="white", linewidths=1.2,
-                   linestyles=":")
-        _box(ax)
-        ax.set_title(f"{name}: sigma_min of the scaled wrench matrix, z = {m.z_m:.4f} m", fontsize=10)
-        ax.set_xlabel("pitch beta [deg]")
-        ax.set_ylabel("roll alpha [deg]")
-        ax.set_aspect("equal")
-        ax.plot([], [], "c-", label="sigma_min = 0.05")
-        ax.plot([], [], "r-", label="det J_inv = 0")
-        ax.plot([], [], "w:", label="stroke 0.27 m boundary")
-        ax.legend(fontsize=7, loc="lower left", facecolor="0.6")
-        fig.colorbar(im, ax=ax, shrink=0.85)
+        panels = [
+            (sig, dict(cmap="magma", vmin=0, vmax=vmax), "sigma_min(W), moments / h"),
+            (cond, dict(cmap="viridis_r", norm=LogNorm(vmin=1, vmax=1e3)), "cond(W) (log scale)"),
+            (det, dict(cmap="RdBu", norm=TwoSlopeNorm(vcenter=0.0, vmin=min(-0.1, float(np.nanmin(det))),
+                                                      vmax=max(0.1, float(np.nanmax(det))))),
+             "det J_inv / det J_inv(home)"),
+        ]
+        for i, (F, kw, title) in enumerate(panels):
+            ax = axs[i, j]
+            im = ax.pcolormesh(b, a, F, shading="auto", **kw)
+            ax.contour(b, a, np.nan_to_num(det, nan=0.0), levels=[0.0], colors="red", linewidths=1.0)
+            ax.contour(b, a, m.reachable.astype(float), levels=[0.5], colors="white", linewidths=1.2,
+                       linestyles=":")
+            _box(ax)
+            ax.set_title(f"{name}, z = {m.z_m:.4f} m: {title}", fontsize=10)
+            ax.set_xlabel("pitch beta [deg]")
+            ax.set_ylabel("roll alpha [deg]")
+            ax.set_aspect("equal")
+            if i == 0:
+                ax.plot([], [], "r-", label="det J_inv = 0 (singular)")
+                ax.plot([], [], "w:", label="stroke 0.27 m boundary")
+                ax.legend(fontsize=7, loc="lower left", facecolor="0.6")
+            fig.colorbar(im, ax=ax, shrink=0.85)
     return _png(fig)
 
 

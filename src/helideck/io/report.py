@@ -86,7 +86,7 @@ def write_reproduction(out: Path, rep: Any, prov: dict, progress: Callable[[str]
                  plots.table_diff_png([(r[0], r[1], r[4]) for r in t52.rows], "Table 5.2: ours - published", 0.02,
                                       "deg")))
     figs.append(("discrepancy.png", "Published IK driven into the real mechanism", plots.discrepancy_png(rep.discrepancy)))
-    for d in ("prototype", "conventional"):
+    for d in dict.fromkeys(name for name, _ in rep.workspaces):
         figs.append((f"workspace_{d}.png", f"Reachable alpha-beta per height (Fig. 5.6), {d}",
                      plots.workspace_png(rep.workspaces, d)))
     figs.append(("singularity.png", "Singularity maps at home height, both orientations",

@@ -284,19 +284,61 @@ def _singularity_table(designs: dict[str, ExactKinematics], stroke_m: float,
     return t, summ
 
 
-def reproduce_kinematics(prototype: Design, conventional: Design) -> KinematicsReproduction:
-    """Every kinematics/statics table of the thesis, plus our discrepancy and singularity studies."""
+def table_helicopter(design: Design, kin: ExactKinematics) -> Table:
+    """Per-tyre and per-actuator loads of an off-centre, scaled Panther mock-up on a tilted deck."""
+    rows = []
+    heli = Helicopter.panther().scaled(0.2, 300.0)
+    cases = [
+        ("centred, level", 0.0, 0.0, (0.0, 0.0), 0.0),
+        ("off-centre (0.08, 0.04) m, heading 20 deg, level", 0.0, 0.0, (0.08, 0.04), R(20)),
+        ("off-centre (0.08, 0.04) m, heading 20 deg, roll 5 / pitch -3 deg", R(5), R(-3), (0.08, 0.04), R(20)),
+    ]
+    for label, a, b, pos, psi in cases:
+        pose = kin.ik(design.geometry.home_height_m, a, b).pose
+        gl = gear_loads(design.geometry, pose, heli, pos, psi)
+        rows.append((label, *[float(v) for v in gl.normal_N], *[float(v) for v in gl.statics.forces_N],
+                     float(min(p.area_m2 for p in gl.patches) * 1e4), float(max(p.area_m2 for p in gl.patches) * 1e4)))
+    return Table(
+        key="helicopter_loads", title="Parked helicopter: tyre and actuator loads (Panther gear x0.2, 300 kg mock-up)",
+        columns=("case", "tyre FL [N]", "tyre FR [N]", "tyre RL [N]", "tyre RR [N]", "F1 [N]", "F2 [N]", "F3 [N]",
+                 "patch min [cm^2]", "patch max [cm^2]"),
+        rows=tuple(rows), digits=1,
+        source="Thesis §4.7 (tyres, 68 psi), §4.11.1 (gear 3.64 m x 1.90 m); helideck.dynamics.tyres",
+        notes=("Gear scaled by 0.2 to fit the 1 m prototype deck (0.728 m wheelbase, 0.38 m track); CG 0.24 m above"
+               " the contact plane. Equal-stiffness tyres on a rigid deck.",),
+    )
+
+
+def radial_counterpart(design: Design) -> Design:
+    """The same dimensions with the conventional radial leg planes."""
+    from dataclasses import replace
+
+    from helideck.params.records import Orientation
+
+    g = replace(design.geometry, orientation=Orientation.RADIAL, axis_azimuth_rad=None)
+    return replace(design, name=f"{design.name}-radial" if design.name != "prototype" else "conventional", geometry=g)
+
+
+def reproduce_kinematics(prototype: Design, conventional: Design | None = None) -> KinematicsReproduction:
+    """Every kinematics/statics table of the thesis, plus our discrepancy and singularity studies.
+
+    ``prototype`` must have the thesis's layout (helideck orientation, theta = 60 deg) because the
+    published model is compared; ``conventional`` defaults to its radial counterpart.
+    """
+    if conventional is None:
+        conventional = radial_counterpart(prototype)
     model = ThesisModel(prototype)
     kin = ExactKinematics(prototype)
     kin_c = ExactKinematics(conventional)
     tables = [table_5_1(model), table_5_2(model, kin), table_5_10(model, kin), table_statics(prototype, kin),
-              table_tyre(), table_mobility(prototype, kin)]
+              table_tyre(), table_mobility(prototype, kin), table_helicopter(prototype, kin)]
     dis = discrepancy_grid(model, kin)
     tables.append(table_discrepancy(dis))
 
     wss: dict[tuple[str, float], Workspace] = {}
     ws_rows = []
-    for name, k in (("prototype", kin), ("conventional", kin_c)):
+    pair = ((prototype.name, kin), (conventional.name, kin_c))
+    for name, k in pair:
         for s in (0.27, 0.30):
             w = workspace(k, s, angle_limits=False, n_z=9, n_angle=121)
             wss[(name, s)] = w
@@ -317,7 +359,7 @@ def reproduce_kinematics(prototype: Design, conventional: Design) -> KinematicsR
     ))
 
     hv = []
-    for name, k in (("prototype", kin), ("conventional", kin_c)):
+    for name, k in pair:
         for s in (0.27, 0.30):
             lo, hi = heave_range(k, s)
             hv.append((name, s, lo, hi, hi - lo))
@@ -327,22 +369,23 @@ def reproduce_kinematics(prototype: Design, conventional: Design) -> KinematicsR
     nearest = {
         n: [nearest_singularity(k, z) for z in (lambda lo_hi: (lo_hi[0], k.design.geometry.home_height_m, lo_hi[1]))(
             heave_range(k, 0.27))]
-        for n, k in (("prototype", kin), ("conventional", kin_c))
+        for n, k in pair
     }
-    sing_t, sing_sum = _singularity_table({"prototype": kin, "conventional": kin_c}, 0.27, nearest)
+    sing_t, sing_sum = _singularity_table(dict(pair), 0.27, nearest)
     tables.append(sing_t)
     grid = np.radians(np.linspace(-50, 50, 101))
     maps = {n: singularity_map(k, k.design.geometry.home_height_m, grid, grid, 0.27)
-            for n, k in (("prototype", kin), ("conventional", kin_c))}
+            for n, k in pair}
 
     t51, t52 = tables[0], tables[1]
-    dis_t = tables[6]
+    dis_t = next(t for t in tables if t.key == "discrepancy_published_ik")
     summary = {
         "table_5_1_max_abs_diff_m": max(abs(v) for v in t51.column("diff_m")),
         "table_5_2_max_abs_diff_phi_deg": max(abs(r[4]) for r in t52.rows if r[1].startswith("phi")),
         "table_5_2_max_abs_diff_angle_deg": max(abs(r[4]) for r in t52.rows if r[1] in ("alpha", "beta")),
         "statics_F_N": [r[2] for r in tables[3].rows[1:4]],
         "tyre_area_in2_faithful": tables[4].rows[1][2],
+        "designs": [prototype.name, conventional.name],
         "published_ik_max_angle_error_deg": dis_t.rows[0][2] if dis_t.rows[0][2] > dis_t.rows[1][2] else dis_t.rows[1][2],
         "published_ik_max_centre_error_mm": dis_t.rows[6][2],
         "singularity": sing_sum,
