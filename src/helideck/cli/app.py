@@ -343,16 +343,17 @@ def reproduce(
     from helideck.studies.reproduce import reproduce_kinematics
     from helideck.studies.table import fmt
 
+    from helideck.kinematics.thesis import ThesisModel
+    from helideck.studies.reproduce import radial_counterpart
+
+    # validate everything before the progress bar starts
+    proto = resolve_design(preset, config)
+    ThesisModel(proto)
+    conv = resolve_design("conventional", None) if (proto.name == "prototype" and config is None) else (
+        radial_counterpart(proto))
     console = Console(stderr=True)
     with Progress(console=console, transient=True) as prog:
         task = prog.add_task("computing", total=3)
-        proto = resolve_design(preset, config)
-        if proto.name == "prototype" and config is None:
-            conv = resolve_design("conventional", None)
-        else:
-            from helideck.studies.reproduce import radial_counterpart
-
-            conv = radial_counterpart(proto)
         rep = reproduce_kinematics(proto, conv)
         prog.update(task, advance=1, description="writing tables")
         prov = provenance({"presets": {"prototype": str(proto), "conventional": str(conv)}})
