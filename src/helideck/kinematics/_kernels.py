@@ -162,6 +162,23 @@ def ik_batch(G, q, pose, lengths, status):
         status[k] = ik_one(G, q[k, 0], q[k, 1], q[k, 2], pose[k], lengths[k])
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _store(phi, p0, p1, p2, work, B0x, B0y, B0z, B1x, B1y, B1z, B2x, B2y, B2z):
+    """Write the leg angles and the joint centres (``work[0:9]``)."""
+    phi[0] = p0
+    phi[1] = p1
+    phi[2] = p2
+    work[0] = B0x
+    work[1] = B0y
+    work[2] = B0z
+    work[3] = B1x
+    work[4] = B1y
+    work[5] = B1z
+    work[6] = B2x
+    work[7] = B2y
+    work[8] = B2z
+
+
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _newton(G, lengths, phi, tol, max_iter, work):
     """Damped Newton on the triangle-side equations (4.12) in ``phi``.
@@ -223,18 +240,7 @@ def _newton(G, lengths, phi, tol, max_iter, work):
             phi[2] = p2
             return it, math.inf
         if res <= tol or it >= max_iter:
-            phi[0] = p0
-            phi[1] = p1
-            phi[2] = p2
-            work[0] = B0x
-            work[1] = B0y
-            work[2] = B0z
-            work[3] = B1x
-            work[4] = B1y
-            work[5] = B1z
-            work[6] = B2x
-            work[7] = B2y
-            work[8] = B2z
+            _store(phi, p0, p1, p2, work, B0x, B0y, B0z, B1x, B1y, B1z, B2x, B2y, B2z)
             return it, res
         # dB_i/dphi_i = l_i (-sin phi_i w_i + cos phi_i e_z)
         t0x = -l0 * s0 * w0x
@@ -292,18 +298,7 @@ def _newton(G, lengths, phi, tol, max_iter, work):
             e12 = (B1x - B2x) ** 2 + (B1y - B2y) ** 2 + (B1z - B2z) ** 2 - s12
             e20 = (B2x - B0x) ** 2 + (B2y - B0y) ** 2 + (B2z - B0z) ** 2 - s20
             res = max(abs(e01), max(abs(e12), abs(e20)))
-            phi[0] = p0
-            phi[1] = p1
-            phi[2] = p2
-            work[0] = B0x
-            work[1] = B0y
-            work[2] = B0z
-            work[3] = B1x
-            work[4] = B1y
-            work[5] = B1z
-            work[6] = B2x
-            work[7] = B2y
-            work[8] = B2z
+            _store(phi, p0, p1, p2, work, B0x, B0y, B0z, B1x, B1y, B1z, B2x, B2y, B2z)
             return it, res
 
 

@@ -74,6 +74,11 @@ def _deg(x: float) -> str:
     return f"{x:.6g} rad ({math.degrees(x):.4g} deg)"
 
 
+def _angle_error(name: str, value: float, limit: float) -> AngleLimitError:
+    return AngleLimitError(name, value, f"within +-{limit:.6g} rad (+-{math.degrees(limit):.4g} deg)",
+                           detail=f"{math.degrees(value):.4g} deg")
+
+
 @dataclass(frozen=True)
 class IKResult:
     """Exact IK of one pose.
@@ -168,9 +173,9 @@ class ExactKinematics:
         lim = self.design.limits
         if check_limits:
             if abs(alpha) > lim.roll_max_rad:
-                raise AngleLimitError("roll", alpha, f"within +-{_deg(lim.roll_max_rad)}", detail=_deg(alpha))
+                raise _angle_error("roll", alpha, lim.roll_max_rad)
             if abs(beta) > lim.pitch_max_rad:
-                raise AngleLimitError("pitch", beta, f"within +-{_deg(lim.pitch_max_rad)}", detail=_deg(beta))
+                raise _angle_error("pitch", beta, lim.pitch_max_rad)
         pose = np.empty(6)
         lengths = np.empty(3)
         st = Status(K.ik_one(self._G, z, alpha, beta, pose, lengths))
@@ -214,9 +219,9 @@ class ExactKinematics:
         """Raise :class:`AngleLimitError` if roll/pitch exceed the software limits."""
         lim = self.design.limits
         if abs(pose[3]) > lim.roll_max_rad * (1 + 1e-12):
-            raise AngleLimitError("roll", float(pose[3]), f"within +-{_deg(lim.roll_max_rad)}", detail=_deg(pose[3]))
+            raise _angle_error("roll", float(pose[3]), lim.roll_max_rad)
         if abs(pose[4]) > lim.pitch_max_rad * (1 + 1e-12):
-            raise AngleLimitError("pitch", float(pose[4]), f"within +-{_deg(lim.pitch_max_rad)}", detail=_deg(pose[4]))
+            raise _angle_error("pitch", float(pose[4]), lim.pitch_max_rad)
 
     # ------------------------------------------------------------------ FK
     def fk(
