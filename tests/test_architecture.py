@@ -23,9 +23,9 @@ def _package_of(module: str) -> str | None:
     return ".".join(parts[:2])
 
 
-def _modules():
-    for path in SRC.rglob("*.py"):
-        rel = path.relative_to(SRC.parent).with_suffix("")
+def _modules(src: Path = SRC):
+    for path in src.rglob("*.py"):
+        rel = path.relative_to(src.parent).with_suffix("")
         name = ".".join(rel.parts)
         if name.endswith(".__init__"):
             name = name[: -len(".__init__")]
@@ -51,10 +51,10 @@ def test_layer_table_covers_every_package():
     assert not missing, f"packages missing from docs/architecture.md: {sorted(missing)}"
 
 
-def test_imports_respect_layers():
+def layer_violations(src: Path = SRC) -> list[str]:
     layers = _layers()
     bad = []
-    for mod, path in _modules():
+    for mod, path in _modules(src):
         own = _package_of(mod)
         if own is None or own == "helideck.data":
             continue
@@ -67,6 +67,11 @@ def test_imports_respect_layers():
                 bad.append(f"{mod} imports unknown package {imp}")
             elif layers[tgt] >= lvl:
                 bad.append(f"{mod} (layer {lvl}) imports {imp} (layer {layers[tgt]})")
+    return bad
+
+
+def test_imports_respect_layers():
+    bad = layer_violations()
     assert not bad, "\n".join(bad)
 
 
@@ -84,9 +89,11 @@ def test_numerical_layers_do_not_import_ui_or_plotting_at_module_level():
 
 
 def test_the_checker_catches_a_violation(tmp_path):
-    """The rule can fail: a kinematics module importing the CLI is flagged."""
-    f = tmp_path / "x.py"
-    f.write_text("import helideck.cli.app\nfrom helideck.params import Design\n")
-    layers = _layers()
-    found = [imp for imp, _ in _imports(f) if layers[_package_of(imp)] >= layers["helideck.kinematics"]]
-    assert found == ["helideck.cli.app"]
+    """The rule can fail: run the same checker on a small tree with an upward import."""
+    pkg = tmp_path / "helideck"
+    (pkg / "kinematics").mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "kinematics" / "__init__.py").write_text("from helideck.params import Design\n")
+    (pkg / "kinematics" / "bad.py").write_text("def f():\n    import helideck.cli.app\n")
+    bad = layer_violations(pkg)
+    assert bad == ["helideck.kinematics.bad (layer 2) imports helideck.cli.app (layer 9)"]

@@ -24,7 +24,7 @@ def test_ik_json(capsys, kin):
     rc, out, err = run(capsys, "ik", "--roll", "10", "--pitch", "-5", "--json")
     assert rc == 0 and err == ""
     d = json.loads(out)
-    assert set(d) >= {"model", "lengths_m", "pose"}
+    assert set(d) == {"model", "lengths_m", "pose"}  # stable keys: other tools read them
     assert set(d["pose"]) == {"x_m", "y_m", "z_m", "roll_deg", "pitch_deg", "yaw_deg"}
     r = kin.ik(0.6131, math.radians(10), math.radians(-5))
     assert d["lengths_m"] == pytest.approx(list(r.lengths), abs=1e-15)
@@ -45,7 +45,7 @@ def test_fk_json_round_trip(capsys, kin):
     rc, out, _ = run(capsys, "fk", "--lengths", *(repr(float(v)) for v in r.lengths), "--json")
     d = json.loads(out)
     assert rc == 0
-    assert set(d) >= {"pose", "leg_angles_deg", "iterations", "residual"}
+    assert set(d) == {"pose", "leg_angles_deg", "iterations", "residual"}
     assert d["pose"]["roll_deg"] == pytest.approx(-7, abs=1e-9)
     assert d["pose"]["pitch_deg"] == pytest.approx(9, abs=1e-9)
     assert d["leg_angles_deg"] == pytest.approx(list(np.degrees(r.leg_angles)), abs=1e-9)
@@ -64,6 +64,7 @@ def test_fk_thesis_model_table_5_2(capsys):
 def test_statics_json(capsys, proto, kin):
     rc, out, _ = run(capsys, "statics", "--mass", "716.66", "--gravity", "9.81", "--json")
     assert rc == 0
+    assert set(json.loads(out)) == {"forces_N"}
     assert json.loads(out)["forces_N"] == pytest.approx([2343.5] * 3, abs=0.05)
     rc, out, _ = run(capsys, "statics", "--mass", "100", "--roll", "5", "--pitch", "-3", "--at", "0.1", "0.05",
                      "--json")
@@ -99,6 +100,22 @@ BAD = [
     (["ik", "--roll", "0", "--pitch", "0", "--preset", "nope"], "preset = 'nope'"),
     (["ik", "--roll", "0"], "--pitch"),
     (["ik", "--roll", "abc", "--pitch", "0"], "--roll"),
+    (["ik", "--roll", "1e308", "--pitch", "0"], "--roll = 1e+308"),
+    (["ik", "--roll", "10", "--pitch", "0", "--z", "5", "--model", "thesis"], "l1 = 5"),
+    (["ik", "--roll", "10", "--pitch", "0", "--z", "0.3", "--model", "thesis"], "stroke"),
+    (["fk", "--lengths", "0.4631", "0.7631", "0.7631", "--model", "thesis"], "pitch = 23.8"),
+    (["fk", "--lengths", "0.4631", "0.7631", "0.7631"], "pitch"),
+    (["fk", "--lengths", "0.6", "0.6", "0.6", "--model", "x"], "--model = 'x'"),
+    (["fk", "--lengths", "-0.6", "0.6", "0.6"], "l1 = -0.6"),
+    (["statics", "--mass", "1", "--at", "5", "5"], "--at = '(5, 5)'"),
+    (["statics", "--mass", "1", "--at", "nan", "0"], "--at[1] = nan"),
+    (["statics", "--mass", "300", "--helicopter", "--gear-scale", "0.5"], "tyre FL position"),
+    (["workspace", "--stroke", "0.5"], "--stroke = 0.5"),
+    (["workspace", "--n-z", "0"], "--n-z = 0"),
+    (["singularity", "--z", "5"], "--z = 5"),
+    (["singularity", "--z", "0"], "--z = 0"),
+    (["singularity", "--n", "2"], "--n = 2"),
+    (["singularity", "--span", "95"], "--span = 95"),
 ]
 
 
@@ -140,6 +157,10 @@ usable_stroke_m = 0.27
         (GOOD.replace("[limits]", "[limits]\nwhatever = 1"), "limits.whatever"),
         (GOOD.replace("home_height_m = 0.6131", "home_height_m = 1.5"), "home leg length l1"),
         ("name = [", "valid TOML"),
+        (GOOD.replace("base_radius_m = 0.5013", 'base_radius_m = "0.5013"'), "geometry.base_radius_m = '0.5013'"),
+        (GOOD.replace("stroke_m = 0.30", "stroke_m = true"), "limits.stroke_m = True is invalid: must be a number"),
+        (GOOD.replace("usable_stroke_m = 0.27", "usable_stroke_m = 0.5"), "usable_stroke_m <= stroke_m"),
+        (GOOD.replace("[limits]\n", "[limits]\nleg_tilt_max_deg = 95\n"), "limits.leg_tilt_max_deg = 95"),
     ],
 )
 def test_bad_config_is_one_line(capsys, tmp_path, text, needle):
@@ -185,3 +206,23 @@ def test_reproduce_refuses_a_non_thesis_layout(capsys, tmp_path):
     rc, out, err = run(capsys, "reproduce", "--preset", "conventional", "--out", str(tmp_path / "r"))
     assert rc == 2 and err.startswith("error: orientation = 'radial'") and err.count("\n") == 1
     assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.parametrize(
+    "args_fn, needle",
+    [
+        (lambda d: ["reproduce", "--out", str(d / "afile")], "must be a directory"),
+        (lambda d: ["workspace", "--n-z", "3", "--plot", str(d)], "is a directory"),
+        (lambda d: ["workspace", "--n-z", "3", "--plot", str(d / "no" / "x.png")], "the folder does not exist"),
+    ],
+)
+def test_unwritable_outputs_are_one_line(capsys, tmp_path, args_fn, needle):
+    (tmp_path / "afile").write_text("x")
+    rc, out, err = run(capsys, *args_fn(tmp_path))
+    assert rc == 2 and err.count("\n") == 1 and needle in err, err
+    assert not (tmp_path / "no").exists()
+
+
+def test_output_files_are_world_readable(tmp_path, capsys):
+    rc, _, _ = run(capsys, "workspace", "--n-z", "3", "--plot", str(tmp_path / "w.png"))
+    assert rc == 0 and (tmp_path / "w.png").stat().st_mode & 0o044 == 0o044

@@ -109,6 +109,25 @@ def test_fk_from_bad_guesses_keeps_working_mode(kin):
         assert f.pose == pytest.approx(r.pose, abs=1e-12)
 
 
+def test_fk_any_guess_gives_the_home_branch(any_kin):
+    """Random lengths over the stroke box with random guesses in (0, pi): same pose as a start from home.
+
+    The revolute range (|phi - 90 deg| <= 30 deg) rejects the other assembly modes, and continuation from
+    home recovers the working one.
+    """
+    lim = any_kin.design.limits
+    rng = np.random.default_rng(17)
+    for _ in range(1500):
+        L = rng.uniform(lim.leg_min_m, lim.leg_max_m, 3)
+        cold = any_kin.fk(L, check_limits=False)
+        warm = any_kin.fk(L, guess=rng.uniform(0.0, np.pi, 3), check_limits=False)
+        assert warm.pose == pytest.approx(cold.pose, abs=1e-10)
+    # the reviewer's case: a guess that used to land on another assembly (roll 53.8 deg, phi2 = 4.7 deg)
+    if any_kin.design.geometry.orientation.value == "helideck":
+        r = any_kin.fk([0.63055, 0.49416, 0.75352], guess=np.radians([80.0, 4.7, 100.5]), check_limits=False)
+        assert math.degrees(r.pose[3]) == pytest.approx(17.4, abs=0.05)
+
+
 def test_fk_never_returns_nan_over_the_stroke_box(any_kin):
     lim = any_kin.design.limits
     rng = np.random.default_rng(0)
@@ -168,8 +187,12 @@ def test_warm_solver_tracks_a_trajectory(kin):
     w = kin.warm_solver()
     out = np.array([w.solve(np.ascontiguousarray(L)).copy() for L in ik.lengths])
     assert np.abs(out - ik.pose).max() < 1e-12
-    with pytest.raises(UnreachablePoseError):
+    with pytest.raises(StrokeLimitError, match="l1 = 0.9"):
         w.solve(np.array([0.9, 0.6, 0.6]))
+    with pytest.raises(ParameterError, match="l2 = nan"):
+        w.solve(np.array([0.6, np.nan, 0.6]))
+    # the warm start was reset to home: the next sample solves normally
+    assert w.solve(np.ascontiguousarray(ik.lengths[0])) == pytest.approx(ik.pose[0], abs=1e-12)
 
 
 def _fd(fun, x, eps=1e-6):

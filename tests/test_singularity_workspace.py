@@ -112,13 +112,22 @@ def test_level_heave_range_is_the_stroke_for_equal_radii(any_kin):
 
 
 def test_workspace_points_respect_the_stroke(kin):
+    """The mask equals an independent computation: closed-form parasitic motion (docs/kinematics.md §2),
+    joint points from rotations, stroke check."""
+    from helideck.kinematics.rotations import rpy_to_matrix
+
     w = workspace(kin, 0.27, n_z=7, n_angle=31)
+    g = kin.design.geometry
+    H, h = g.base_radius_m, g.platform_radius_m
     Z, A, B = np.meshgrid(w.z_m, w.alpha_rad, w.beta_rad, indexing="ij")
-    q = np.column_stack([Z.ravel(), A.ravel(), B.ravel()])
-    L = kin.ik_batch(q).lengths
-    lo, hi = kin.design.limits.leg_range_m(0.27)
-    inside = np.all((L >= lo) & (L <= hi), axis=1)
+    z, a, b = Z.ravel(), A.ravel(), B.ravel()
+    p = np.stack([(h * np.cos(b) - H) / 2, -h * np.sin(a) * np.sin(b), z], axis=1)
+    R = rpy_to_matrix(a, b, np.zeros_like(a))
+    L = np.linalg.norm(p[:, None, :] + np.einsum("nij,kj->nki", R, g.b_P) - g.a_B, axis=-1)
+    lo, hi = 0.6131 - 0.135, 0.6131 + 0.135
+    inside = np.all((L >= lo - 1e-12) & (L <= hi + 1e-12), axis=1)
     assert np.array_equal(w.mask.ravel(), inside)
+    assert 0.2 < inside.mean() < 0.9  # a real boundary runs through the grid
 
 
 def test_workspace_roll_symmetry_and_stroke_monotonicity(kin):

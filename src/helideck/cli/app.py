@@ -49,12 +49,12 @@ def _finite(name: str, v: float | None) -> float | None:
     return None if v is None else check_finite(name, v)
 
 
-def _check_angles(design, roll_deg: float, pitch_deg: float) -> None:
+def _check_angles(design, roll_deg: float, pitch_deg: float, names: tuple[str, str] = ("--roll", "--pitch")) -> None:
     """Angle limits in degrees, named as the CLI options."""
     from helideck.errors import AngleLimitError
 
     lim = design.limits
-    for name, v, m in (("--roll", roll_deg, lim.roll_max_rad), ("--pitch", pitch_deg, lim.pitch_max_rad)):
+    for name, v, m in ((names[0], roll_deg, lim.roll_max_rad), (names[1], pitch_deg, lim.pitch_max_rad)):
         if abs(v) > math.degrees(m) * (1 + 1e-12):
             raise AngleLimitError(name, v, f"within +-{math.degrees(m):.4g} deg")
 
@@ -92,24 +92,23 @@ def ik(
     roll = _finite("--roll", roll)
     pitch = _finite("--pitch", pitch)
     z = _finite("--z", z)
+    if model not in ("exact", "thesis"):
+        raise ParameterError("--model", model, "'exact' or 'thesis'")
+    if z is not None and z <= 0:
+        raise ParameterError("--z", z, "> 0 m (platform above the base plane)")
     design = resolve_design(preset, config)
     _check_angles(design, roll, pitch)
     a, b = math.radians(roll), math.radians(pitch)
+    kin = ExactKinematics(design)
     if model == "exact":
-        kin = ExactKinematics(design)
         r = kin.ik(design.geometry.home_height_m if z is None else z, a, b)
         lengths, pose, phi = r.lengths, r.pose, r.leg_angles
-    elif model == "thesis":
-        tm = ThesisModel(design)
-        if z is not None and z <= 0:
-            raise ParameterError("--z", z, "> 0 m")
-        L, pose = tm.ik(a, b, p=z)
-        lengths, phi = L, None
     else:
-        raise ParameterError("--model", model, "'exact' or 'thesis'")
+        tm = ThesisModel(design)
+        lengths, pose = tm.ik(a, b, p=z)
+        kin._check_stroke(lengths)
+        phi = None
     out = {"model": model, "lengths_m": [float(v) for v in lengths], "pose": _pose_dict(pose)}
-    if phi is not None:
-        out["leg_angles_deg"] = [math.degrees(v) for v in phi]
     if as_json:
         _emit(out)
         return
@@ -137,6 +136,8 @@ def fk(
     from helideck.kinematics.thesis import ThesisModel
 
     L = np.array([_finite(f"--lengths[{i + 1}]", v) for i, v in enumerate(lengths)])
+    if model not in ("exact", "thesis"):
+        raise ParameterError("--model", model, "'exact' or 'thesis'")
     design = resolve_design(preset, config)
     kin = ExactKinematics(design)
     if model == "exact":
@@ -147,12 +148,11 @@ def fk(
         kin._check_stroke(L)
         tm = ThesisModel(design)
         r = tm.fk(L, angles="signed")
+        _check_angles(design, math.degrees(r.alpha), math.degrees(r.beta), names=("roll", "pitch"))
         centre = r.points.mean(axis=0)
         pose = [centre[0], centre[1], centre[2], r.alpha, r.beta, 0.0]
         out = {"pose": _pose_dict(pose), "leg_angles_deg": [math.degrees(v) for v in r.leg_angles],
                "iterations": r.iterations, "residual": r.residual}
-    else:
-        raise ParameterError("--model", model, "'exact' or 'thesis'")
     if as_json:
         _emit(out)
         return
@@ -184,12 +184,20 @@ def statics(
     from helideck.io.config import resolve_design
     from helideck.kinematics import ExactKinematics
 
+    from helideck.errors import ParameterError
+
     mass = check_positive("--mass", mass)
     roll, pitch, z = _finite("--roll", roll), _finite("--pitch", pitch), _finite("--z", z)
     xy = (0.0, 0.0) if at is None else tuple(_finite(f"--at[{i + 1}]", v) for i, v in enumerate(at))
     _finite("--height", height)
     gravity = check_positive("--gravity", gravity)
+    gear_scale = check_positive("--gear-scale", gear_scale)
+    if z is not None and z <= 0:
+        raise ParameterError("--z", z, "> 0 m (platform above the base plane)")
     design = resolve_design(preset, config)
+    r_deck = design.geometry.deck_radius_m
+    if math.hypot(*xy) > r_deck:
+        raise ParameterError("--at", f"({xy[0]:g}, {xy[1]:g})", f"on the deck, within {r_deck:.6g} m of its centre")
     _check_angles(design, roll, pitch)
     kin = ExactKinematics(design)
     r = kin.ik(design.geometry.home_height_m if z is None else z, math.radians(roll), math.radians(pitch))
@@ -198,19 +206,17 @@ def statics(
         heli = Helicopter.panther().scaled(gear_scale, mass)
         gl = gear_loads(design.geometry, r.pose, heli, xy, math.radians(_finite("--heading", heading)),
                         deck_height_m=height, gravity_m_s2=gravity)
-        out = {"forces_N": gl.statics.forces_N, "constraint_forces_N": gl.statics.constraint_N,
-               "tyre_loads_N": gl.normal_N, "tyre_points_m": gl.points_m_P, "lift_off": gl.lift_off,
-               "contact_area_m2": [p.area_m2 for p in gl.patches]}
+        st = gl.statics
+        out = {"forces_N": st.forces_N, "tyre_loads_N": gl.normal_N, "tyre_points_m": gl.points_m_P,
+               "lift_off": gl.lift_off, "contact_area_m2": [p.area_m2 for p in gl.patches]}
     else:
         st = payload_forces(design.geometry, r.pose, mass, (xy[0], xy[1], height), gravity)
-        out = {"forces_N": st.forces_N, "constraint_forces_N": st.constraint_N}
-    out["pose"] = _pose_dict(r.pose)
-    out["lengths_m"] = r.lengths
+        out = {"forces_N": st.forces_N}
     if as_json:
         _emit(out)
         return
-    rows = [(f"F{i + 1} [N]", f"{v:.2f}") for i, v in enumerate(out["forces_N"])]
-    rows += [(f"lambda{i + 1} [N]", f"{v:.2f}") for i, v in enumerate(out["constraint_forces_N"])]
+    rows = [(f"F{i + 1} [N]", f"{v:.2f}") for i, v in enumerate(st.forces_N)]
+    rows += [(f"lambda{i + 1} [N]", f"{v:.2f}") for i, v in enumerate(st.constraint_N)]
     if helicopter:
         rows += [(f"tyre {n} [N]", f"{v:.2f}") for n, v in zip(("FL", "FR", "RL", "RR"), out["tyre_loads_N"])]
     _print_kv(f"Statics - {design.name}, {mass:g} kg", rows)
@@ -236,6 +242,14 @@ def workspace(
     design = resolve_design(preset, config)
     kin = ExactKinematics(design)
     s = design.limits.usable_stroke_m if stroke is None else _finite("--stroke", stroke)
+    if not (0 < s <= design.limits.stroke_m):
+        from helideck.errors import ParameterError
+
+        raise ParameterError("--stroke", s, f"within (0, {design.limits.stroke_m:.6g}] m (the physical stroke)")
+    if n_z < 1:
+        from helideck.errors import ParameterError
+
+        raise ParameterError("--n-z", n_z, ">= 1")
     w = ws_fn(kin, s, angle_limits=not no_angle_limits, n_z=n_z)
     zlo, zhi = heave_range(kin, s)
     rows = [{"z_m": r.z_m, "roll_min_deg": math.degrees(r.roll_min), "roll_max_deg": math.degrees(r.roll_max),
@@ -282,18 +296,25 @@ def singularity(
     from helideck.kinematics import ExactKinematics
     from helideck.kinematics.singularity import nearest_singularity, singularity_map
 
-    design = resolve_design(preset, config)
-    kin = ExactKinematics(design)
-    zz = design.geometry.home_height_m if z is None else _finite("--z", z)
+    from helideck.kinematics.workspace import heave_range
+
     if not (0 < _finite("--span", span) < 89):
         raise ParameterError("--span", span, "within (0, 89) deg")
     if n < 3:
         raise ParameterError("--n", n, ">= 3")
+    design = resolve_design(preset, config)
+    kin = ExactKinematics(design)
+    zlo, zhi = heave_range(kin, design.limits.usable_stroke_m)
+    zz = design.geometry.home_height_m if z is None else _finite("--z", z)
+    if not (zlo <= zz <= zhi):
+        raise ParameterError("--z", zz, f"within the level heave range [{zlo:.6g}, {zhi:.6g}] m")
     grid = np.radians(np.linspace(-span, span, n))
     m = singularity_map(kin, zz, grid, grid, design.limits.usable_stroke_m)
     near = nearest_singularity(kin, zz)
     inside = m.reachable & (np.abs(grid)[:, None] <= design.limits.roll_max_rad) & (
         np.abs(grid)[None, :] <= design.limits.pitch_max_rad)
+    if not inside.any():
+        raise ParameterError("--z", zz, "a height with reachable poses on the map grid (try a larger --n)")
     sel = {k: v[inside] for k, v in m.measures.items()}
     out = {
         "design": design.name, "z_m": zz,
@@ -347,10 +368,15 @@ def reproduce(
     from helideck.studies.reproduce import radial_counterpart
 
     # validate everything before the progress bar starts
+    from helideck.errors import ParameterError
+
+    if out.exists() and not out.is_dir():
+        raise ParameterError("--out", str(out), "a directory (a file of that name exists)")
     proto = resolve_design(preset, config)
     ThesisModel(proto)
     conv = resolve_design("conventional", None) if (proto.name == "prototype" and config is None) else (
         radial_counterpart(proto))
+    out.mkdir(parents=True, exist_ok=True)
     console = Console(stderr=True)
     with Progress(console=console, transient=True) as prog:
         task = prog.add_task("computing", total=3)
@@ -393,7 +419,12 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except typer.TyperException as exc:  # usage errors (bad or missing options)
         msg = " ".join(exc.format_message().split())
-        sys.stderr.write(f"error: {msg}\n")
+        if msg:  # an empty message follows the help text printed for a bare `helideck`
+            sys.stderr.write(f"error: {msg}\n")
+        return 2
+    except OSError as exc:
+        where = f" {exc.filename}" if getattr(exc, "filename", None) else ""
+        sys.stderr.write(f"error: cannot write{where}: {exc.strerror or exc}\n")
         return 2
     except KeyboardInterrupt:
         sys.stderr.write("error: interrupted\n")

@@ -176,6 +176,12 @@ def gear_loads(
     R_PH = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     origin_P = np.array([pos[0], pos[1], deck_height_m])
     rho = heli.tyre_points_m_H  # in H, on the contact plane
+    pts_xy = origin_P[:2] + rho[:, :2] @ R_PH[:2, :2].T
+    r_deck = geometry.deck_radius_m
+    for name, pt in zip(("FL", "FR", "RL", "RR"), pts_xy):
+        if math.hypot(pt[0], pt[1]) > r_deck * (1 + 1e-12):
+            raise ParameterError(f"tyre {name} position", f"({pt[0]:.4g}, {pt[1]:.4g}) m",
+                                 f"on the deck, within {r_deck:.6g} m of its centre")
     weight_H = (R_BP @ R_PH).T @ np.array([0.0, 0.0, -heli.mass_kg * g])
     M_H = np.cross(np.asarray(heli.cg_m_H, float), weight_H)
     # N_j = a + b x_j + c y_j with sum N = -W_z, sum y N = -M_x, sum x N = M_y

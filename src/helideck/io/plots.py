@@ -130,6 +130,32 @@ def singularity_png(maps: dict[str, "SingularityMap"]) -> bytes:
     return _png(fig)
 
 
+def singularity_heights_png(heights: dict[str, list["SingularityMap"]]) -> bytes:
+    """sigma_min(W) at several heights (columns) for each design (rows)."""
+    plt = _plt()
+    names = list(heights)
+    ncol = max(len(v) for v in heights.values())
+    fig, axs = plt.subplots(len(names), ncol, figsize=(5.2 * ncol, 4.8 * len(names)), constrained_layout=True,
+                            squeeze=False)
+    vmax = max(float(np.nanmax(m.measures["wrench_sigma_min"])) for v in heights.values() for m in v)
+    for i, name in enumerate(names):
+        for j, m in enumerate(heights[name]):
+            ax = axs[i, j]
+            a, b = np.degrees(m.alpha_rad), np.degrees(m.beta_rad)
+            im = ax.pcolormesh(b, a, m.measures["wrench_sigma_min"], cmap="magma", vmin=0, vmax=vmax, shading="auto")
+            ax.contour(b, a, np.nan_to_num(m.measures["det_J_inv_rel"], nan=0.0), levels=[0.0], colors="red",
+                       linewidths=1.0)
+            ax.contour(b, a, m.reachable.astype(float), levels=[0.5], colors="white", linewidths=1.2,
+                       linestyles=":")
+            _box(ax)
+            ax.set_title(f"{name}, z = {m.z_m:.4f} m: sigma_min(W)", fontsize=9)
+            ax.set_xlabel("pitch beta [deg]")
+            ax.set_ylabel("roll alpha [deg]")
+            ax.set_aspect("equal")
+            fig.colorbar(im, ax=ax, shrink=0.8)
+    return _png(fig)
+
+
 def table_diff_png(rows: list[tuple[int, str, float]], title: str, tol: float, unit: str) -> bytes:
     """Bar chart of ``(row, name, diff)`` with the acceptance band."""
     plt = _plt()
@@ -145,5 +171,5 @@ def table_diff_png(rows: list[tuple[int, str, float]], title: str, tol: float, u
     return _png(fig)
 
 
-__all__ = ["discrepancy_png", "workspace_png", "singularity_png", "table_diff_png"]
+__all__ = ["discrepancy_png", "workspace_png", "singularity_png", "singularity_heights_png", "table_diff_png"]
 _ = math

@@ -50,8 +50,8 @@ def table_csv(t: Table) -> str:
 def write_tables(out: Path, tables: list[Table]) -> list[Path]:
     paths = []
     for t in tables:
-        paths.append(write_text(out / "tables" / f"{t.key}.md", table_markdown(t)))
-        paths.append(write_text(out / "tables" / f"{t.key}.csv", table_csv(t)))
+        paths.append(write_text(out / "tables" / f"{t.key}.md", table_markdown(t), make_parents=True))
+        paths.append(write_text(out / "tables" / f"{t.key}.csv", table_csv(t), make_parents=True))
     return paths
 
 
@@ -91,8 +91,10 @@ def write_reproduction(out: Path, rep: Any, prov: dict, progress: Callable[[str]
                      plots.workspace_png(rep.workspaces, d)))
     figs.append(("singularity.png", "Singularity maps at home height, both orientations",
                  plots.singularity_png(rep.singularity_maps)))
+    figs.append(("singularity_heights.png", "sigma_min of the wrench matrix near the bottom, at home and near the top",
+                 plots.singularity_heights_png(rep.singularity_heights)))
     for name, _, data in figs:
-        paths.append(write_bytes(out / "figures" / name, data))
+        paths.append(write_bytes(out / "figures" / name, data, make_parents=True))
     step("index")
     summary = {"summary": rep.summary, "provenance": prov}
     paths.append(write_text(out / "summary.json", json.dumps(to_jsonable(summary), indent=2)))

@@ -1,6 +1,6 @@
 """Numba kernels of the exact 3-RPS kinematics (private; see ``exact.py``).
 
-The geometry is packed into one ``(22, 3)`` float64 array ``G`` (built by
+The geometry is packed into one ``(23, 3)`` float64 array ``G`` (built by
 :func:`pack_geometry`) so that the kernels take plain arrays and compile once
 for every design:
 
@@ -18,6 +18,7 @@ rows  content
 19    centroid of the ``b_i`` in P [m]
 20    home leg lengths [m] (level pose at home height)
 21    home leg angles ``phi_i`` [rad]
+22    ``[leg_tilt_max, 0, 0]``: revolute range ``|phi_i - pi/2|`` of the working mode [rad]
 ====  =====================================================
 
 Status codes are those of :class:`helideck.kinematics.exact.Status`.
@@ -352,6 +353,14 @@ def pose_from_points(G, work, pose):
     return OK
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _in_revolute_range(G, phi):
+    """Every leg within the revolute range ``|phi_i - pi/2| <= G[22, 0]`` (working mode)."""
+    lim = G[22, 0]
+    h = 0.5 * math.pi
+    return abs(phi[0] - h) <= lim and abs(phi[1] - h) <= lim and abs(phi[2] - h) <= lim
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def _continuation(G, lengths, phi, tol, max_iter, work):
     """Follow the working assembly branch from the home pose to ``lengths``.
@@ -388,8 +397,9 @@ def fk_one(G, lengths, phi, pose, check_stroke, tol, max_iter, work):
 
     ``work`` (>= 11 floats) receives the joint centres (0:9), the iteration
     count (9) and the residual [m^2] (10). If Newton fails from the given
-    start, or lands outside the working assembly mode, the solve is repeated
-    by :func:`_continuation`, which follows the home branch.
+    start, or lands outside the working assembly mode (platform up, joints
+    above the base, every leg within the revolute range ``G[22, 0]``), the
+    solve is repeated by :func:`_continuation`, which follows the home branch.
     """
     for i in range(3):
         if not math.isfinite(lengths[i]):
@@ -401,7 +411,7 @@ def fk_one(G, lengths, phi, pose, check_stroke, tol, max_iter, work):
     it, res = _newton(G, lengths, phi, tol, max_iter, work)
     if res <= tol:
         st = pose_from_points(G, work, pose)
-        if st == OK:
+        if st == OK and _in_revolute_range(G, phi):
             work[9] = it
             work[10] = res
             return OK
@@ -409,7 +419,10 @@ def fk_one(G, lengths, phi, pose, check_stroke, tol, max_iter, work):
     work[9] = it + it2
     if st != OK:
         return st
-    return pose_from_points(G, work, pose)
+    st = pose_from_points(G, work, pose)
+    if st == OK and not _in_revolute_range(G, phi):
+        return WRONG_MODE
+    return st
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -455,7 +468,8 @@ def leg_angles_batch(G, pose, phi):
 
 
 def pack_geometry(
-    a: np.ndarray, b: np.ndarray, u: np.ndarray, l_min: float, l_max: float, home_height: float
+    a: np.ndarray, b: np.ndarray, u: np.ndarray, l_min: float, l_max: float, home_height: float,
+    leg_tilt_max: float = 0.5 * np.pi,
 ) -> np.ndarray:
     """Pack the joint layout into the kernel array ``G`` (home pose solved here by IK)."""
     a = np.asarray(a, float)
@@ -468,7 +482,8 @@ def pack_geometry(
     uu, _, _ = np.linalg.svd(U)
     n = uu[:, 2]
     MP = np.stack([b[0] - b[2], b[1] - b[2], np.cross(b[0] - b[2], b[1] - b[2])], axis=1)
-    G = np.zeros((22, 3))
+    G = np.zeros((23, 3))
+    G[22, 0] = leg_tilt_max
     G[0:3] = a
     G[3:6] = b
     G[6:9] = u

@@ -140,7 +140,8 @@ class ExactKinematics:
     def __init__(self, design: Design, *, tol: float = 4e-14, max_iter: int = 40) -> None:
         self.design = design
         g, lim = design.geometry, design.limits
-        self._G = K.pack_geometry(g.a_B, g.b_P, g.u_B, lim.leg_min_m, lim.leg_max_m, g.home_height_m)
+        self._G = K.pack_geometry(g.a_B, g.b_P, g.u_B, lim.leg_min_m, lim.leg_max_m, g.home_height_m,
+                                  lim.leg_tilt_max_rad)
         self._G.setflags(write=False)
         self.tol = float(tol) * g.base_radius_m**2
         self.max_iter = int(max_iter)
@@ -299,17 +300,18 @@ class WarmFK:
     """FK for a stream of samples (a runtime loop): each solve starts from the last.
 
     ``solve`` returns the internal pose buffer ``[x, y, z, alpha, beta, gamma]``;
-    copy it if you keep it. Stroke is not checked here (the caller owns the
-    stream); a failed solve raises and resets the warm start to home.
+    copy it if you keep it. Leg lengths are checked against the physical stroke
+    inside the kernel; angle limits are the caller's business. A failed solve
+    raises a typed error and resets the warm start to home.
     """
 
-    __slots__ = ("_G", "_phi", "_pose", "_l", "_info", "_tol", "_max_iter")
+    __slots__ = ("_kin", "_G", "_phi", "_pose", "_info", "_tol", "_max_iter")
 
     def __init__(self, kin: ExactKinematics) -> None:
+        self._kin = kin
         self._G = kin._G
         self._phi = np.array(kin._G[21])
         self._pose = np.empty(6)
-        self._l = np.empty(3)
         self._info = np.empty(11)
         self._tol = kin.tol
         self._max_iter = kin.max_iter
@@ -319,10 +321,17 @@ class WarmFK:
         return self._phi
 
     def solve(self, lengths: np.ndarray) -> np.ndarray:
+        """Solve for a contiguous float64 array of three lengths [m]."""
         st = K.fk_one(self._G, lengths, self._phi, self._pose, True, self._tol, self._max_iter, self._info)
         if st != 0:
             self._phi[:] = self._G[21]
-            raise UnreachablePoseError(f"lengths {np.asarray(lengths).tolist()} m: {STATUS_MESSAGES[Status(st)]}")
+            l = np.asarray(lengths, dtype=float)
+            if st == K.NONFINITE:
+                i = int(np.flatnonzero(~np.isfinite(l))[0])
+                raise ParameterError(f"l{i + 1}", float(l[i]), "a finite number")
+            if st == K.STROKE:
+                self._kin._check_stroke(l)
+            raise UnreachablePoseError(f"lengths {l.tolist()} m: {STATUS_MESSAGES[Status(st)]}")
         return self._pose
 
 

@@ -1,10 +1,10 @@
 """Reachable workspace in (z, alpha, beta) for a stroke and joint limits (thesis §5.3, Fig. 5.6).
 
 A pose is reachable when the exact IK exists, every leg length lies in the
-stroke (centred in the physical stroke, :meth:`Limits.leg_range_m`), the
-platform angles are within their limits (optional, to see the stroke-limited
-boundary), and, if the design sets one, every spherical joint stays inside its
-cone.
+stroke (centred in the physical stroke, :meth:`Limits.leg_range_m`), every leg
+lies within its revolute-joint range, the platform angles are within their
+limits (optional, to see the stroke-limited boundary), and, if the design sets
+one, every spherical joint stays inside its cone.
 """
 
 from __future__ import annotations
@@ -36,6 +36,8 @@ def reachable(
     ok = (res.status == Status.OK) & np.all((res.lengths >= lo) & (res.lengths <= hi), axis=1)
     if angle_limits:
         ok &= (np.abs(q[:, 1]) <= lim.roll_max_rad + 1e-12) & (np.abs(q[:, 2]) <= lim.pitch_max_rad + 1e-12)
+    phi = kin.leg_angles(np.where(ok[:, None], res.pose, 0.0))
+    ok &= np.all(np.abs(phi - 0.5 * math.pi) <= lim.leg_tilt_max_rad, axis=1)
     if lim.spherical_cone_max_rad is not None:
         g = kin.design.geometry
         R = rpy_to_matrix(res.pose[:, 3], res.pose[:, 4], res.pose[:, 5])

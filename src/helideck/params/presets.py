@@ -24,7 +24,8 @@ _PRESET_PACKAGE = "helideck.data.presets"
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    # strict: a string or a boolean where a number belongs is an error, not coerced
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
 
 
 class GeometrySchema(_Strict):
@@ -36,11 +37,12 @@ class GeometrySchema(_Strict):
     theta_deg: float = Field(60.0, gt=0, lt=90, description="theta of (4.8) [deg]")
     orientation: Literal["helideck", "radial", "custom"] = "helideck"
     axis_azimuth_deg: list[float] | None = Field(None, min_length=3, max_length=3)
+    deck_radius_m: float | None = Field(None, gt=0, description="usable deck radius [m]")
 
     @model_validator(mode="after")
     def _custom_needs_azimuths(self) -> "GeometrySchema":
         if (self.orientation == "custom") != (self.axis_azimuth_deg is not None):
-            raise ValueError("axis_azimuth_deg is required with orientation = 'custom' and only then")
+            raise ValueError("axis_azimuth_deg given with orientation = 'custom', and only then")
         return self
 
 
@@ -53,11 +55,12 @@ class LimitsSchema(_Strict):
     roll_max_deg: float = Field(15.0, gt=0, lt=90)
     pitch_max_deg: float = Field(15.0, gt=0, lt=90)
     spherical_cone_max_deg: float | None = Field(None, gt=0, lt=180)
+    leg_tilt_max_deg: float = Field(30.0, gt=0, lt=90)
 
     @model_validator(mode="after")
     def _usable_within_stroke(self) -> "LimitsSchema":
         if self.usable_stroke_m > self.stroke_m:
-            raise ValueError(f"usable_stroke_m = {self.usable_stroke_m} must be <= stroke_m = {self.stroke_m}")
+            raise ValueError(f"usable_stroke_m <= stroke_m = {self.stroke_m} (usable_stroke_m = {self.usable_stroke_m})")
         return self
 
 
@@ -72,12 +75,42 @@ class DesignSchema(_Strict):
     limits: LimitsSchema
 
 
+_RULES = {
+    "extra_forbidden": "a known key (this key is not part of the schema)",
+    "missing": "present (the key is missing)",
+    "float_type": "a number",
+    "int_type": "an integer",
+    "string_type": "a string",
+    "greater_than": "> {gt}",
+    "greater_than_equal": ">= {ge}",
+    "less_than": "< {lt}",
+    "less_than_equal": "<= {le}",
+    "literal_error": "one of {expected}",
+    "finite_number": "a finite number",
+    "too_short": "of length {min_length}",
+    "too_long": "of length {max_length}",
+}
+
+
 def _first_error(exc: ValidationError, origin: str) -> ConfigError:
     err = exc.errors()[0]
     loc = ".".join(str(p) for p in err["loc"]) or "<root>"
     more = len(exc.errors()) - 1
     detail = f"{origin}" + (f"; {more} more error(s)" if more else "")
-    return ConfigError(loc, err.get("input"), err["msg"].removeprefix("Value error, ").lower(), detail=detail)
+    rule = _RULES.get(err["type"])
+    if rule is not None:
+        try:
+            rule = rule.format(**(err.get("ctx") or {}))
+        except (KeyError, IndexError):
+            pass
+    else:
+        rule = err["msg"].removeprefix("Value error, ")
+    value = err.get("input")
+    if err["type"] == "missing":
+        value = None
+    elif isinstance(value, dict):
+        value = "{...}"
+    return ConfigError(loc, value, rule, detail=detail)
 
 
 def design_from_mapping(data: dict[str, Any], origin: str = "<mapping>") -> Design:
@@ -102,6 +135,7 @@ def design_from_mapping(data: dict[str, Any], origin: str = "<mapping>") -> Desi
             theta_rad=math.radians(g.theta_deg),
             orientation=Orientation(g.orientation),
             axis_azimuth_rad=None if g.axis_azimuth_deg is None else tuple(math.radians(v) for v in g.axis_azimuth_deg),
+            deck_radius_m=g.deck_radius_m,
         )
         limits = Limits(
             retracted_length_m=lim.retracted_length_m,
@@ -110,6 +144,7 @@ def design_from_mapping(data: dict[str, Any], origin: str = "<mapping>") -> Desi
             roll_max_rad=math.radians(lim.roll_max_deg),
             pitch_max_rad=math.radians(lim.pitch_max_deg),
             spherical_cone_max_rad=None if lim.spherical_cone_max_deg is None else math.radians(lim.spherical_cone_max_deg),
+            leg_tilt_max_rad=math.radians(lim.leg_tilt_max_deg),
         )
         return Design(
             name=s.name, geometry=geometry, limits=limits, description=s.description,

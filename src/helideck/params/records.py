@@ -80,6 +80,9 @@ class Geometry:
         Revolute-axis layout; see :class:`Orientation`.
     axis_azimuth_rad : tuple of 3 floats, optional
         Only with ``Orientation.CUSTOM``: ``psi_i`` [rad].
+    deck_radius_m : float, optional
+        Radius of the usable deck surface around the platform centre [m]; loads
+        must lie on it. Default: the platform radius ``h`` (the thesis's 1 m deck).
     """
 
     base_radius_m: float
@@ -88,12 +91,18 @@ class Geometry:
     theta_rad: float = math.pi / 3.0
     orientation: Orientation = Orientation.HELIDECK
     axis_azimuth_rad: tuple[float, float, float] | None = None
+    deck_radius_m: float | None = None
 
     def __post_init__(self) -> None:
-        check_positive("base_radius_m (H)", self.base_radius_m)
-        check_positive("platform_radius_m (h)", self.platform_radius_m)
-        check_positive("home_height_m (p)", self.home_height_m)
+        _set = object.__setattr__
+        _set(self, "base_radius_m", check_positive("base_radius_m (H)", self.base_radius_m))
+        _set(self, "platform_radius_m", check_positive("platform_radius_m (h)", self.platform_radius_m))
+        _set(self, "home_height_m", check_positive("home_height_m (p)", self.home_height_m))
+        if self.deck_radius_m is None:
+            _set(self, "deck_radius_m", self.platform_radius_m)
+        _set(self, "deck_radius_m", check_positive("deck_radius_m", self.deck_radius_m))
         th = check_finite("theta_rad", self.theta_rad)
+        _set(self, "theta_rad", th)
         if not (0.0 < th < math.pi / 2.0):
             raise ParameterError("theta_rad", th, "within (0, pi/2) rad so the three joints are distinct")
         if not isinstance(self.orientation, Orientation):
@@ -104,8 +113,8 @@ class Geometry:
         if self.orientation is Orientation.CUSTOM:
             if self.axis_azimuth_rad is None or len(self.axis_azimuth_rad) != 3:
                 raise ParameterError("axis_azimuth_rad", self.axis_azimuth_rad, "three azimuths for a custom orientation")
-            for i, v in enumerate(self.axis_azimuth_rad):
-                check_finite(f"axis_azimuth_rad[{i}]", v)
+            _set(self, "axis_azimuth_rad",
+                 tuple(check_finite(f"axis_azimuth_rad[{i}]", v) for i, v in enumerate(self.axis_azimuth_rad)))
         elif self.axis_azimuth_rad is not None:
             raise ParameterError("axis_azimuth_rad", self.axis_azimuth_rad, "unset unless orientation = 'custom'")
         # A leg whose plane contains the base centre line of its neighbours is fine,
@@ -184,6 +193,11 @@ class Limits:
     spherical_cone_max_rad : float or None
         Maximum angle between a leg and the platform normal at the spherical
         joint [rad]; ``None`` for no limit.
+    leg_tilt_max_rad : float
+        Revolute-joint range: the largest tilt of a leg from vertical in its
+        plane, ``|phi_i - pi/2|`` [rad]. Default 30 deg (an assumption: the
+        thesis gives none; its legs stay within 11 deg of vertical over the whole
+        stroke box). It also fixes the working assembly mode of the FK.
     """
 
     retracted_length_m: float
@@ -192,21 +206,28 @@ class Limits:
     roll_max_rad: float = math.radians(15.0)
     pitch_max_rad: float = math.radians(15.0)
     spherical_cone_max_rad: float | None = None
+    leg_tilt_max_rad: float = math.radians(30.0)
 
     def __post_init__(self) -> None:
-        check_positive("retracted_length_m", self.retracted_length_m)
-        check_positive("stroke_m", self.stroke_m)
-        check_positive("usable_stroke_m", self.usable_stroke_m)
+        _set = object.__setattr__
+        for name in ("retracted_length_m", "stroke_m", "usable_stroke_m"):
+            _set(self, name, check_positive(name, getattr(self, name)))
+        v = check_positive("leg_tilt_max_rad", self.leg_tilt_max_rad)
+        if v >= math.pi / 2:
+            raise ParameterError("leg_tilt_max_rad", v, "< pi/2 rad")
+        _set(self, "leg_tilt_max_rad", v)
         if self.usable_stroke_m > self.stroke_m:
             raise ParameterError("usable_stroke_m", self.usable_stroke_m, f"<= stroke_m = {self.stroke_m:.6g} m")
         for name in ("roll_max_rad", "pitch_max_rad"):
             v = check_positive(name, getattr(self, name))
             if v >= math.pi / 2:
                 raise ParameterError(name, v, "< pi/2 rad")
+            _set(self, name, v)
         if self.spherical_cone_max_rad is not None:
             v = check_positive("spherical_cone_max_rad", self.spherical_cone_max_rad)
             if v >= math.pi:
                 raise ParameterError("spherical_cone_max_rad", v, "< pi rad")
+            _set(self, "spherical_cone_max_rad", v)
 
     @property
     def leg_min_m(self) -> float:
@@ -251,6 +272,6 @@ class Design:
     def __post_init__(self) -> None:
         if not self.name or not isinstance(self.name, str):
             raise ParameterError("name", self.name, "a non-empty string")
-        check_positive("gravity_m_s2", self.gravity_m_s2)
+        object.__setattr__(self, "gravity_m_s2", check_positive("gravity_m_s2", self.gravity_m_s2))
         # Whether the home pose lies inside the stroke needs the kinematics
         # (layer 2): see helideck.kinematics.check_design, which every loader calls.

@@ -133,7 +133,7 @@ def table_tyre() -> Table:
     faithful = contact_patch(load_typo, p, minor_factor=THESIS_MINOR_FACTOR)
     load_true = T.HELI_MASS_KG * 9.80665 / 4.0
     exact = contact_patch(load_true, p)
-    rows = [
+    raw = [
         ("tyre load [lb]", T.TYRE_LOAD_LB_PRINTED, T.TYRE_LOAD_LB_PRINTED, load_true / LBF_N,
          "9479.88/4 = 2369.97: the printed 2366.97 is a typo"),
         ("area [in^2]", T.PATCH_AREA_IN2, faithful.area_in2, exact.area_in2, "(4.40) A = W/p"),
@@ -141,9 +141,11 @@ def table_tyre() -> Table:
          "(4.41) 0.894 sqrt(A); exact 1.6-ellipse factor is 1/sqrt(0.4 pi) = 0.8921"),
         ("major axis [in]", T.PATCH_MAJOR_IN, faithful.major_axis_in, exact.major_axis_in, "(4.42) 1.6 x minor"),
     ]
+    rows = [(q, p, f, f - p, c, c - p, n) for q, p, f, c, n in raw]
     return Table(
         key="tyre_4_7", title="§4.7: tyre contact patch, AS565 Panther, 4300 kg, 68 psi",
-        columns=("quantity", "published", "ours_faithful", "ours_corrected", "note"), rows=tuple(rows),
+        columns=("quantity", "published", "ours_faithful", "diff_faithful", "ours_corrected", "diff_corrected",
+                 "note"), rows=tuple(rows),
         source="Thesis Table 4.1, eq. (4.39)-(4.42), US Army CE report S-77-1 as cited",
         notes=("ours_faithful uses the printed 2366.97 lb and the 0.894 factor; ours_corrected uses"
                " 4300 kg x 9.80665 / 4 and the exact ellipse factor.",),
@@ -159,17 +161,21 @@ def table_mobility(design: Design, kin: ExactKinematics) -> Table:
         poses.append(kin.ik(design.geometry.home_height_m, a, b, check_limits=False).pose)
     free = {numerical_mobility(design.geometry, p)[0] for p in poses}
     locked = {numerical_mobility(design.geometry, p)[1] for p in poses}
-    rows = [
+    raw = [
         ("n (links, incl. base)", T.KUTZBACH["n"], THREE_RPS_LINKS, ""),
         ("j (joints)", T.KUTZBACH["j"], len(three_rps_joints()), ""),
         ("sum f_i", T.KUTZBACH["sum_f"], sum(j.dof for j in three_rps_joints()), ""),
         ("M (4.1)", T.KUTZBACH["M"], M, "Kutzbach-Grubler"),
-        ("M numerical, actuators free", T.KUTZBACH["M"], ",".join(map(str, sorted(free))),
-         "6 - rank(constraint wrenches) at 20 seeded poses"),
-        ("M numerical, actuators locked", 0, ",".join(map(str, sorted(locked))), "6 - rank(W): a rigid structure"),
     ]
-    return Table(key="mobility_4_2", title="§4.2: degrees of freedom", columns=("quantity", "published", "ours", "note"),
-                 rows=tuple(rows), source="Thesis (4.1)-(4.2)")
+    rows = [(q, p, o, o - p, n) for q, p, o, n in raw]
+    for label, pub, vals, note in (
+        ("M numerical, actuators free", T.KUTZBACH["M"], free, "6 - rank(constraint wrenches) at 20 seeded poses"),
+        ("M numerical, actuators locked", 0, locked, "6 - rank(W): a rigid structure (not printed in the thesis)"),
+    ):
+        rows.append((label, pub, ",".join(map(str, sorted(vals))), max(abs(v - pub) for v in vals), note))
+    return Table(key="mobility_4_2", title="§4.2: degrees of freedom",
+                 columns=("quantity", "published", "ours", "diff", "note"), rows=tuple(rows),
+                 source="Thesis (4.1)-(4.2)")
 
 
 @dataclass(frozen=True)
@@ -236,6 +242,7 @@ class KinematicsReproduction:
     discrepancy: Discrepancy
     workspaces: dict[tuple[str, float], Workspace]
     singularity_maps: dict[str, SingularityMap]
+    singularity_heights: dict[str, list[SingularityMap]]
     nearest: dict[str, list[SingularityRay]]
     summary: dict = field(default_factory=dict)
 
@@ -376,6 +383,11 @@ def reproduce_kinematics(prototype: Design, conventional: Design | None = None) 
     grid = np.radians(np.linspace(-50, 50, 101))
     maps = {n: singularity_map(k, k.design.geometry.home_height_m, grid, grid, 0.27)
             for n, k in pair}
+    heights = {}
+    for n, k in pair:
+        zlo, zhi = heave_range(k, 0.27)
+        zs = (zlo + 0.1 * (zhi - zlo), zhi - 0.1 * (zhi - zlo))
+        heights[n] = [singularity_map(k, zz, grid, grid, 0.27) for zz in (zs[0], k.design.geometry.home_height_m, zs[1])]
 
     t51, t52 = tables[0], tables[1]
     dis_t = next(t for t in tables if t.key == "discrepancy_published_ik")
@@ -391,4 +403,4 @@ def reproduce_kinematics(prototype: Design, conventional: Design | None = None) 
         "singularity": sing_sum,
     }
     return KinematicsReproduction(tables=tables, discrepancy=dis, workspaces=wss, singularity_maps=maps,
-                                  nearest=nearest, summary=summary)
+                                  singularity_heights=heights, nearest=nearest, summary=summary)
