@@ -62,7 +62,19 @@ class ParameterError(HelideckError, ValueError):
 
 
 class ConfigError(ParameterError):
-    """A configuration file or mapping is malformed or inconsistent."""
+    """A configuration file or mapping is malformed or inconsistent.
+
+    ``message`` replaces the standard "name = value is invalid: must be limit"
+    text where that form reads badly (a missing key, a cross-field rule).
+    """
+
+    def __init__(self, name: str, value: Any, limit: str, detail: str = "", message: str | None = None) -> None:
+        super().__init__(name, value, limit, detail)
+        if message is not None:
+            self.args = (message + (f" ({detail})" if detail else ""),)
+
+    def __str__(self) -> str:
+        return str(self.args[0])
 
 
 class LimitError(ParameterError):

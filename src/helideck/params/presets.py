@@ -107,9 +107,9 @@ def _first_error(exc: ValidationError, origin: str) -> ConfigError:
         rule = err["msg"].removeprefix("Value error, ")
     value = err.get("input")
     if err["type"] == "missing":
-        value = None
-    elif isinstance(value, dict):
-        value = "{...}"
+        return ConfigError(loc, None, "present", detail=detail, message=f"{loc} is missing: the key is required")
+    if isinstance(value, dict):  # a rule across the keys of a table
+        return ConfigError(loc, None, rule, detail=detail, message=f"{loc}: must have {rule}")
     return ConfigError(loc, value, rule, detail=detail)
 
 
