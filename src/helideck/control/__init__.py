@@ -1,0 +1,1 @@
+"""Layer 4: controllers, estimators (algebraic identification, ESO) and reference trajectories."""
