@@ -1,0 +1,1 @@
+"""Layer 6: plants (reduced, rigid-body, decoupled; later MuJoCo) and the closed-loop engine."""
