@@ -24,7 +24,8 @@ Laws (``e = l - l_d``, per leg, ``m`` the mass carried by the leg):
   write it) each rejects one degree less (docs/control.md).
 * ``AdaptivePID``: the PID with ``m`` taken from the online identifier.
 * ``ADRC`` (linear, Gao 2003): extended state observer of ``l'' = u/m + f`` with bandwidth
-  ``w_o`` and a PD with bandwidth ``w_c`` on the estimated state, ``F = m (u0 - f_hat)``.
+  ``w_o`` and a PD with bandwidth ``w_c`` on the estimated state, ``F = m (u0 - f_hat)``. The
+  static feedforward ``force_ff_N`` only initialises ``f_hat`` (the ESO then tracks it).
 
 Anti-windup: integrators are frozen while the command is clamped to ``force_max_N`` and the
 error would push it further (clamping, Astrom & Hagglund); the ESO is fed the applied force.
@@ -75,27 +76,29 @@ def ctrl_step(kind, p, s, l, ld, rp, rv, ra, m_hat, dt, F):
         if p[7] > 0.5 and m_hat[i] > 0.0:
             m = m_hat[i]
         e = l[i] - rp[i]
-        st = s[6 * i: 6 * i + 6]
+        o = 6 * i  # this leg's state: s[o:o + 6]
         if kind == ADRC_KIND:
             wc = p[9]
             wo = p[10]
-            z1 = st[0]
-            z2 = st[1]
-            z3 = st[2]
+            z1 = s[o + 0]
+            z2 = s[o + 1]
+            z3 = s[o + 2]
             u0 = wc * wc * (rp[i] - z1) + 2.0 * wc * (rv[i] - z2) + ra[i]
-            f = m * (u0 - z3) + p[15 + i]
+            # the ESO estimates every disturbance, gravity included: the static feedforward only
+            # initialises it (reset), adding it here would compensate the weight twice
+            f = m * (u0 - z3)
         else:
-            vel = ld[i] if p[8] < 0.5 else st[5]
+            vel = ld[i] if p[8] < 0.5 else s[o + 5]
             ed = vel - rv[i]
             if kind == PID_KIND:
-                u = ra[i] - p[11] * ed - p[9] * e - p[10] * st[0]
+                u = ra[i] - p[11] * ed - p[9] * e - p[10] * s[o + 0]
                 f = m * u + p[4 + i] * ld[i] + p[15 + i]
             elif kind == GPI4_KIND:
-                u = ra[i] - p[12] * ed - p[11] * e - p[10] * st[0] - p[9] * st[1]
+                u = ra[i] - p[12] * ed - p[11] * e - p[10] * s[o + 0] - p[9] * s[o + 1]
                 f = m * u + p[15 + i]
             else:
-                u = (ra[i] - p[14] * ed - p[13] * e - p[12] * st[0] - p[11] * st[1] - p[10] * st[2]
-                     - p[9] * st[3])
+                u = (ra[i] - p[14] * ed - p[13] * e - p[12] * s[o + 0] - p[11] * s[o + 1] - p[10] * s[o + 2]
+                     - p[9] * s[o + 3])
                 f = m * u + p[15 + i]
         sat = False
         if f > fmax:
@@ -110,13 +113,13 @@ def ctrl_step(kind, p, s, l, ld, rp, rv, ra, m_hat, dt, F):
         # state updates (forward Euler); anti-windup by clamping
         if kind == ADRC_KIND:
             wo = p[10]
-            eo = l[i] - st[0]
-            z1 = st[0] + dt * (st[1] + 3.0 * wo * eo)
-            z2 = st[1] + dt * (st[2] + f / m + 3.0 * wo * wo * eo)
-            z3 = st[2] + dt * (wo * wo * wo * eo)
-            st[0] = z1
-            st[1] = z2
-            st[2] = z3
+            eo = l[i] - s[o + 0]
+            z1 = s[o + 0] + dt * (s[o + 1] + 3.0 * wo * eo)
+            z2 = s[o + 1] + dt * (s[o + 2] + f / m + 3.0 * wo * wo * eo)
+            z3 = s[o + 2] + dt * (wo * wo * wo * eo)
+            s[o + 0] = z1
+            s[o + 1] = z2
+            s[o + 2] = z3
         else:
             # freeze if saturated and the error drives deeper into saturation (integral term ~ -e)
             freeze = sat and ((f > 0.0 and e < 0.0) or (f < 0.0 and e > 0.0))
@@ -124,12 +127,12 @@ def ctrl_step(kind, p, s, l, ld, rp, rv, ra, m_hat, dt, F):
                 status |= 2
             else:
                 # chain of iterated integrals, highest first so each uses the previous value
-                st[3] += dt * st[2]
-                st[2] += dt * st[1]
-                st[1] += dt * st[0]
-                st[0] += dt * e
+                s[o + 3] += dt * s[o + 2]
+                s[o + 2] += dt * s[o + 1]
+                s[o + 1] += dt * s[o + 0]
+                s[o + 0] += dt * e
             # integral reconstructor of the leg speed from the applied acceleration command
-            st[5] += dt * (f - p[15 + i]) / m
+            s[o + 5] += dt * (f - p[15 + i]) / m
     return status
 
 
@@ -242,6 +245,9 @@ class Controller:
     def reset(self, lengths: np.ndarray | None = None, velocities: np.ndarray | None = None) -> None:
         """Zero the integrators; an ADRC observer starts at the given lengths and speeds."""
         self._s[:] = 0.0
+        if self.kind == ADRC_KIND:
+            for i in range(3):  # the known static load as the initial disturbance estimate
+                self._s[6 * i + 2] = -self.force_ff_N[i] / self.mass_kg[i]
         if lengths is not None:
             for i in range(3):
                 self._s[6 * i] = lengths[i] if self.kind == ADRC_KIND else 0.0

@@ -22,46 +22,69 @@ from numba import njit
 
 from helideck.control.controllers import ctrl_step
 from helideck.control.identification import ident_step
-from helideck.dynamics.actuators import actuator_step
+from helideck.dynamics.actuators import IDEAL, actuator_step
 from helideck.dynamics.reduced import reduced_qdd
-from helideck.dynamics.rigid import NW_RIGID, rigid_qdd, rigid_state
-from helideck.kinematics._kernels import fk_one
+from helideck.dynamics.rigid import NW_RIGID, rigid_accel, rigid_qdd, rigid_state
+from helideck.kinematics._kernels import OK, fk_one, ik_one
 
 __all__ = ["PLANT_REDUCED", "PLANT_RIGID", "PLANT_DECOUPLED", "simulate_kernel", "NW_ENGINE"]
 
 PLANT_REDUCED = 0
 PLANT_RIGID = 1
 PLANT_DECOUPLED = 2
-NW_ENGINE = NW_RIGID + 40
+NW_ENGINE = NW_RIGID + 40  # + FK scratch (11) + q/q' copies
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _deriv(plant, pp, G, g_B, x, F, dx, wk, L, ld, pose):
-    """State derivative; ``x = (q, q')`` for reduced/rigid, ``(l, l')`` for decoupled."""
-    q = x[0:3]
-    qd = x[3:6]
-    qdd = dx[3:6]
+def _deriv(plant, pp, G, g_B, x, F, dx, wk, L, ld, pose, q, qd, qdd):
+    """State derivative; ``x = (q, q')`` for reduced/rigid, ``(l, l')`` for decoupled.
+
+    ``q``, ``qd``, ``qdd`` are 3-element scratch arrays: copying into them is cheaper than
+    creating array views in the loop.
+    """
     for i in range(3):
+        q[i] = x[i]
+        qd[i] = x[3 + i]
         dx[i] = x[3 + i]
     if plant == PLANT_REDUCED:
-        return reduced_qdd(pp, q, qd, F, qdd) != 0.0
-    if plant == PLANT_RIGID:
-        return rigid_qdd(G, pp, q, qd, F, g_B, wk, qdd, L, ld, pose)
-    # decoupled: pp = m(3), b(3), g_along(3)
+        ok = reduced_qdd(pp, q, qd, F, qdd) != 0.0
+    elif plant == PLANT_RIGID:
+        ok = rigid_qdd(G, pp, q, qd, F, g_B, wk, qdd, L, ld, pose)
+    else:  # decoupled: pp = m(3), b(3), g_along(3)
+        for i in range(3):
+            qdd[i] = (F[i] - pp[3 + i] * qd[i]) / pp[i] - pp[6 + i]
+        ok = True
     for i in range(3):
-        qdd[i] = (F[i] - pp[3 + i] * qd[i]) / pp[i] - pp[6 + i]
-    return True
+        dx[3 + i] = qdd[i]
+    return ok
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _measure(plant, pp, G, g_B, x, wk, L, ld, pose, phi):
-    """Leg lengths/speeds and the platform pose of a state (exact kinematics)."""
+    """Leg lengths/speeds and the platform pose of a state.
+
+    rigid: exact (and ``wk`` is left filled for :func:`rigid_accel`); reduced: exact IK lengths and the
+    model's own leg rates ``B_u^T q'`` (its vertical-leg assumption); decoupled: the state itself, pose
+    by the exact FK.
+    """
+    if plant == PLANT_REDUCED:
+        if ik_one(G, x[0], x[1], x[2], pose, L) != OK:
+            return False
+        ld[0] = x[3] - pp[5] * x[5]
+        ld[1] = x[3] - pp[6] * x[4] + pp[8] * x[5]
+        ld[2] = x[3] + pp[7] * x[4] + pp[9] * x[5]
+        return True
     if plant == PLANT_DECOUPLED:
         for i in range(3):
             L[i] = x[i]
             ld[i] = x[3 + i]
         return fk_one(G, L, phi, pose, False, 4e-14 * G[18, 2] ** 2, 40, wk[NW_RIGID:NW_RIGID + 11]) == 0
-    return rigid_state(G, pp, x[0:3], x[3:6], g_B, wk, pose, L, ld)
+    q = wk[NW_RIGID + 11:NW_RIGID + 14]
+    qd = wk[NW_RIGID + 14:NW_RIGID + 17]
+    for i in range(3):
+        q[i] = x[i]
+        qd[i] = x[3 + i]
+    return rigid_state(G, pp, q, qd, g_B, wk, pose, L, ld)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -69,13 +92,15 @@ def simulate_kernel(plant, pp, G, g_B, x0,
                     ctrl_kind, cp, cs,
                     act_kind, ap, acs,
                     ident_on, ip, ist,
-                    ref, noise, dt, n,
-                    out_x, out_L, out_ld, out_pose, out_Fc, out_Fa, out_m, out_flags):
+                    ref, noise, t0, dt, n,
+                    out_x, out_L, out_ld, out_pose, out_Fc, out_Fa, out_m, out_flags, x_final):
     """Run ``n`` steps. Returns the number of steps completed (``< n``: the plant left its workspace).
 
     ``ref`` (n, 3, 3): per step, leg [position, velocity, acceleration] x leg.
     ``noise`` (n, 3): additive leg-length measurement noise [m].
-    ``acs`` (3, na): actuator states; ``ist`` (3, ni): identifier states.
+    ``acs`` (3, na): actuator states; ``ip`` (3, np) and ``ist`` (3, ni): identifier parameters
+    (each leg its own initial guess) and states. ``x_final`` receives the state after the last step,
+    so a run can continue in another call (e.g. after a change of payload).
     """
     wk = np.zeros(NW_ENGINE)
     x = x0.copy()
@@ -97,18 +122,33 @@ def simulate_kernel(plant, pp, G, g_B, x0,
     Ls = np.empty(3)
     lds = np.empty(3)
     ps = np.empty(6)
+    qs = np.empty(3)
+    qds = np.empty(3)
+    qdds = np.empty(3)
+    rp = np.empty(3)
+    rv = np.empty(3)
+    ra = np.empty(3)
     for k in range(n):
-        t = k * dt
+        t = t0 + k * dt
         if not _measure(plant, pp, G, g_B, x, wk, L, ld, pose, phi):
+            x_final[:] = x
             return k
         for i in range(3):
             Lm[i] = L[i] + noise[k, i]
         if ident_on:
             for i in range(3):
-                mh[i] = ident_step(ip, ist[i], t, Lm[i], Fa[i])
-        flags = ctrl_step(ctrl_kind, cp, cs, Lm, ld, ref[k, 0], ref[k, 1], ref[k, 2], mh, dt, Fc)
+                mh[i] = ident_step(ip[i], ist[i], t, Lm[i], Fa[i])
         for i in range(3):
-            Fa[i] = actuator_step(act_kind, ap, acs[i], Fc[i], L[i], ld[i], dt)
+            rp[i] = ref[k, 0, i]
+            rv[i] = ref[k, 1, i]
+            ra[i] = ref[k, 2, i]
+        flags = ctrl_step(ctrl_kind, cp, cs, Lm, ld, rp, rv, ra, mh, dt, Fc)
+        if act_kind == IDEAL:
+            for i in range(3):
+                Fa[i] = Fc[i]
+        else:
+            for i in range(3):
+                Fa[i] = actuator_step(act_kind, ap, acs[i], Fc[i], L[i], ld[i], dt)
         # record the state at t with the commands applied over [t, t + dt)
         for i in range(6):
             out_x[k, i] = x[i]
@@ -120,21 +160,34 @@ def simulate_kernel(plant, pp, G, g_B, x0,
             out_Fa[k, i] = Fa[i]
             out_m[k, i] = mh[i]
         out_flags[k] = flags
-        # RK4, forces held
-        if not _deriv(plant, pp, G, g_B, x, Fa, k1, wk, Ls, lds, ps):
+        # RK4, forces held; the rigid plant's first stage reuses the measured state
+        if plant == PLANT_RIGID:
+            for i in range(3):
+                k1[i] = x[3 + i]
+            if not rigid_accel(G, pp, Fa, g_B, wk, qdds, L, ld):
+                x_final[:] = x
+                return k
+            for i in range(3):
+                k1[3 + i] = qdds[i]
+        elif not _deriv(plant, pp, G, g_B, x, Fa, k1, wk, Ls, lds, ps, qs, qds, qdds):
+            x_final[:] = x
             return k
         for i in range(6):
             xs[i] = x[i] + 0.5 * dt * k1[i]
-        if not _deriv(plant, pp, G, g_B, xs, Fa, k2, wk, Ls, lds, ps):
+        if not _deriv(plant, pp, G, g_B, xs, Fa, k2, wk, Ls, lds, ps, qs, qds, qdds):
+            x_final[:] = x
             return k
         for i in range(6):
             xs[i] = x[i] + 0.5 * dt * k2[i]
-        if not _deriv(plant, pp, G, g_B, xs, Fa, k3, wk, Ls, lds, ps):
+        if not _deriv(plant, pp, G, g_B, xs, Fa, k3, wk, Ls, lds, ps, qs, qds, qdds):
+            x_final[:] = x
             return k
         for i in range(6):
             xs[i] = x[i] + dt * k3[i]
-        if not _deriv(plant, pp, G, g_B, xs, Fa, k4, wk, Ls, lds, ps):
+        if not _deriv(plant, pp, G, g_B, xs, Fa, k4, wk, Ls, lds, ps, qs, qds, qdds):
+            x_final[:] = x
             return k
         for i in range(6):
             x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    x_final[:] = x
     return n

@@ -1,0 +1,1 @@
+"""Shipped actuator presets (TOML package data, no code)."""
