@@ -344,6 +344,110 @@ def singularity(
 
 
 @app.command()
+def track(
+    roll: Annotated[float, typer.Option("--roll", help="Target roll [deg].")] = 0.0,
+    pitch: Annotated[float, typer.Option("--pitch", help="Target pitch [deg].")] = 0.0,
+    z: Annotated[Optional[float], typer.Option("--z", help="Target platform-centre height [m].")] = None,
+    controller: Annotated[str, typer.Option("--controller", help="pid | gpi | gpi-cubic | adrc | adaptive-pid")] = "pid",
+    plant: Annotated[str, typer.Option("--plant", help="reduced | rigid | decoupled")] = "rigid",
+    actuator: Annotated[str, typer.Option("--actuator", help="ideal | linak-la23")] = "ideal",
+    platform_mass: Annotated[float, typer.Option("--platform-mass", help="Moving mass [kg] (Table 5.4: 8.9).")] = 8.9,
+    controller_mass: Annotated[Optional[float], typer.Option("--controller-mass", help="Mass the controller assumes [kg].")] = None,
+    damping: Annotated[float, typer.Option("--damping", help="Viscous damping per leg [N s/m].")] = 0.0,
+    gain: Annotated[Optional[list[str]], typer.Option("--gain", help="Controller parameter NAME=VALUE (repeatable).")] = None,
+    identify: Annotated[bool, typer.Option("--identify", help="Identify the mass per leg online.")] = False,
+    initial_masses: Annotated[Optional[tuple[float, float, float]], typer.Option("--initial-masses", help="Identifier guesses [kg].")] = None,
+    no_gravity: Annotated[bool, typer.Option("--no-gravity", help="Gravity off (as in the SOMIM runs).")] = False,
+    duration: Annotated[float, typer.Option("--duration", help="Simulated time [s].")] = 8.0,
+    move_time: Annotated[float, typer.Option("--move-time", help="Duration of the rest-to-rest move [s].")] = 5.0,
+    dt: Annotated[float, typer.Option("--dt", help="Control and integration step [s].")] = 1e-3,
+    noise: Annotated[float, typer.Option("--noise", help="Leg-length measurement noise, RMS [m].")] = 0.0,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the measurement noise.")] = 1,
+    plot: Annotated[Optional[Path], typer.Option("--plot", help="Write a PNG of the run.")] = None,
+    out: Annotated[Optional[Path], typer.Option("--out", help="Write the time series as NetCDF.")] = None,
+    preset: PresetOpt = None,
+    config: ConfigOpt = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """Track a platform attitude with a controller on a plant (thesis §4.10, §5.4-5.5)."""
+    from helideck.errors import ParameterError, check_positive
+    from helideck.io.config import resolve_design
+    from helideck.studies.track import CONTROLLERS, PLANTS, TrackSpec, run_track
+
+    roll, pitch, z = _finite("--roll", roll), _finite("--pitch", pitch), _finite("--z", z)
+    if controller not in CONTROLLERS:
+        raise ParameterError("--controller", controller, "one of " + ", ".join(CONTROLLERS))
+    if plant not in PLANTS:
+        raise ParameterError("--plant", plant, "one of " + ", ".join(PLANTS))
+    check_positive("--platform-mass", platform_mass)
+    if controller_mass is not None:
+        check_positive("--controller-mass", controller_mass)
+    check_positive("--damping", damping, strict=False)
+    check_positive("--duration", duration)
+    check_positive("--move-time", move_time)
+    check_positive("--dt", dt)
+    check_positive("--noise", noise, strict=False)
+    gains = {}
+    for item in gain or []:
+        name, sep, val = item.partition("=")
+        if not sep:
+            raise ParameterError("--gain", item, "NAME=VALUE")
+        try:
+            gains[name.strip()] = float(val)
+        except ValueError:
+            raise ParameterError(f"--gain {name.strip()}", val, "a number") from None
+    if initial_masses is not None:
+        for i, m in enumerate(initial_masses):
+            check_positive(f"--initial-masses[{i + 1}]", m)
+    if z is not None and z <= 0:
+        raise ParameterError("--z", z, "> 0 m")
+    design = resolve_design(preset, config)
+    _check_angles(design, roll, pitch)
+    if actuator != "ideal":
+        from helideck.dynamics.actuators import load_actuator_preset
+
+        load_actuator_preset(actuator)  # validates the name before the run
+    spec = TrackSpec(
+        roll_rad=math.radians(roll), pitch_rad=math.radians(pitch), z_m=z, controller=controller, plant=plant,
+        actuator=actuator, platform_mass_kg=platform_mass, controller_mass_kg=controller_mass,
+        damping_N_s_m=damping, gains=gains, identify=identify,
+        initial_masses_kg=tuple(initial_masses) if initial_masses else (8.0, 30.0, 20.0),
+        gravity_m_s2=0.0 if no_gravity else design.gravity_m_s2, duration_s=duration, t_move_s=move_time,
+        dt_s=dt, noise_m=noise, seed=seed,
+    )
+    res = run_track(design, spec)
+    m = res.metrics
+    outj = {k: m[k] for k in ("max_tracking_error_m", "final_attitude_error_deg", "peak_force_N")}
+    if identify:
+        outj.update({k: m[k] for k in ("true_mass_kg", "identified_mass_kg", "identification_settle_s")})
+    if plot is not None:
+        import io as _io
+
+        from helideck.io.atomic import write_bytes
+
+        fig = res.plot(title=f"{controller} on {plant}, roll {roll:g} / pitch {pitch:g} deg")
+        buf = _io.BytesIO()
+        fig.savefig(buf, format="png", dpi=120)
+        write_bytes(plot, buf.getvalue())
+    if out is not None:
+        res.to_netcdf(out)
+    if not res.completed:
+        raise ParameterError("run", f"stopped at t = {res.t[-1]:.4g} s", "a run that stays assemblable",
+                             detail="the plant left its workspace; check the target, gains and step")
+    if as_json:
+        _emit(outj)
+        return
+    rows = [(f"max tracking error l{i + 1} [m]", f"{v:.3e}") for i, v in enumerate(m["max_tracking_error_m"])]
+    rows += [(f"final {k} error [deg]", f"{v:.4f}") for k, v in m["final_attitude_error_deg"].items()]
+    rows += [(f"peak force F{i + 1} [N]", f"{v:.1f}") for i, v in enumerate(m["peak_force_N"])]
+    if identify:
+        rows += [(f"m{i + 1} true / identified [kg]", f"{a:.3f} / {b:.3f}")
+                 for i, (a, b) in enumerate(zip(m["true_mass_kg"], m["identified_mass_kg"]))]
+        rows += [(f"identification settle l{i + 1} [s]", f"{v:.3f}") for i, v in enumerate(m["identification_settle_s"])]
+    _print_kv(f"track - {controller} on {plant} ({design.name})", rows)
+
+
+@app.command()
 def reproduce(
     out: Annotated[Path, typer.Option("--out", help="Output directory.")] = Path("out/reproduce"),
     preset: PresetOpt = None,
@@ -378,16 +482,20 @@ def reproduce(
         radial_counterpart(proto))
     out.mkdir(parents=True, exist_ok=True)
     console = Console(stderr=True)
+    from helideck.studies.reproduce_control import reproduce_control
+
     with Progress(console=console, transient=True) as prog:
-        task = prog.add_task("computing", total=3)
+        task = prog.add_task("kinematics", total=4)
         rep = reproduce_kinematics(proto, conv)
+        prog.update(task, advance=1, description="closed-loop runs")
+        ctl = reproduce_control(proto)
         prog.update(task, advance=1, description="writing tables")
         prov = provenance({"presets": {"prototype": str(proto), "conventional": str(conv)}})
-        write_reproduction(out, rep, prov, progress=lambda s: prog.update(task, description=s))
+        write_reproduction(out, rep, prov, progress=lambda s: prog.update(task, description=s), control=ctl)
         prog.update(task, advance=2)
     s = rep.summary
     if as_json:
-        _emit({"out": str(out), "summary": s})
+        _emit({"out": str(out), "summary": s, "control": ctl.summary})
         return
     rows = [
         ("Table 5.1 max |diff| [m] (<= 5e-5)", fmt(s["table_5_1_max_abs_diff_m"], 6)),
@@ -401,6 +509,13 @@ def reproduce(
     for name, e in s["singularity"].items():
         rows.append((f"{name}: singular inside workspace", "yes" if e["singular_in_workspace"] else "no"))
         rows.append((f"{name}: nearest singular tilt [deg]", f"{e['nearest_singular_tilt_deg']:.1f}"))
+    c = ctl.summary
+    rows += [
+        ("Table 5.4 k_i: designed from (4.64) (printed 8)", f"{c['table_5_4_ki_designed']:.0f}"),
+        ("reduced vs rigid, max attitude difference [deg]", f"{c['reduced_vs_rigid_max_deg']:.3f}"),
+        ("identification: max relative error", f"{c['identification_max_rel_error']:.2e}"),
+        ("identification: max settle time (2 %) [s]", f"{c['identification_max_settle_s']:.3f}"),
+    ]
     _print_kv(f"helideck reproduce -> {out}", rows)
 
 

@@ -72,13 +72,28 @@ def to_jsonable(obj: Any) -> Any:
     return obj
 
 
-def write_reproduction(out: Path, rep: Any, prov: dict, progress: Callable[[str], None] | None = None) -> list[Path]:
-    """Write the kinematics reproduction: tables, figures, summary and an index README."""
+def _fig_png(fig) -> bytes:
+    import matplotlib.pyplot as plt
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def write_reproduction(out: Path, rep: Any, prov: dict, progress: Callable[[str], None] | None = None,
+                       control: Any = None) -> list[Path]:
+    """Write the reproduction: tables, figures, summary and an index README.
+
+    ``rep`` is the kinematics reproduction, ``control`` (optional) the control one
+    (:mod:`helideck.studies.reproduce_control`).
+    """
     from helideck.io import plots
 
     step = progress or (lambda s: None)
     out = Path(out)
-    paths = write_tables(out, rep.tables)
+    tables = list(rep.tables) + (list(control.tables) if control is not None else [])
+    paths = write_tables(out, tables)
     step("figures")
     figs: list[tuple[str, str, bytes]] = []
     t52 = next(t for t in rep.tables if t.key == "table_5_2_fk")
@@ -93,12 +108,17 @@ def write_reproduction(out: Path, rep: Any, prov: dict, progress: Callable[[str]
                  plots.singularity_png(rep.singularity_maps)))
     figs.append(("singularity_heights.png", "sigma_min of the wrench matrix near the bottom, at home and near the top",
                  plots.singularity_heights_png(rep.singularity_heights)))
+    if control is not None:
+        for key, res in control.runs.items():
+            figs.append((f"{key}.png", f"Closed-loop run {key}", _fig_png(res.plot(title=key))))
     for name, _, data in figs:
         paths.append(write_bytes(out / "figures" / name, data, make_parents=True))
     step("index")
     summary = {"summary": rep.summary, "provenance": prov}
+    if control is not None:
+        summary["control"] = control.summary
     paths.append(write_text(out / "summary.json", json.dumps(to_jsonable(summary), indent=2)))
-    md = ["# helideck reproduce: thesis kinematics, singularities, workspace and statics", ""]
+    md = ["# helideck reproduce: thesis kinematics, statics, dynamics, identification and control", ""]
     md.append("Each table shows the published value, ours and the difference. Files: `tables/*.md|csv`, "
               "`figures/*.png`, `summary.json`.")
     md.append("")
@@ -108,7 +128,7 @@ def write_reproduction(out: Path, rep: Any, prov: dict, progress: Callable[[str]
     md.append(json.dumps(to_jsonable(prov), indent=2))
     md.append("```")
     md.append("")
-    for t in rep.tables:
+    for t in tables:
         md.append(table_markdown(t))
     md.append("## Figures")
     md.append("")

@@ -92,8 +92,25 @@ class TrackSpec:
             raise ParameterError("duration_s", self.duration_s, f"<= {5e6 * self.dt_s:g} s at dt = {self.dt_s:g} s")
 
 
+#: Tunable parameters per controller (``TrackSpec.gains`` / ``helideck track --gain NAME=VALUE``).
+GAIN_NAMES = {
+    "pid": ("kp", "ki", "kd", "zeta", "omega_n", "p"),
+    "adaptive-pid": ("kp", "ki", "kd", "zeta", "omega_n", "p"),
+    "gpi": ("zeta", "omega"),
+    "gpi-cubic": ("zeta", "omega"),
+    "adrc": ("omega_c", "omega_o"),
+}
+
+
 def _controller(spec: TrackSpec, m_leg: np.ndarray, ff: np.ndarray, fmax: float) -> Controller:
     g = dict(spec.gains)
+    allowed = GAIN_NAMES[spec.controller]
+    for name, v in g.items():
+        if name not in allowed:
+            raise ParameterError("gain", name, f"one of {', '.join(allowed)} for the {spec.controller} controller")
+        g[name] = check_finite(f"gain {name}", v)
+    if {"kp", "ki", "kd"} & g.keys() and not {"kp", "ki", "kd"} <= g.keys():
+        raise ParameterError("gain", sorted(g), "all three of kp, ki, kd (or none, to use zeta, omega_n, p)")
     common = dict(mass_kg=tuple(m_leg), force_max_N=fmax, force_ff_N=tuple(ff))
     try:
         if spec.controller in ("pid", "adaptive-pid"):
@@ -155,8 +172,10 @@ def run_track(design: Design, spec: TrackSpec) -> SimResult:
     acs = np.stack([new_state() for _ in range(3)])
 
     if spec.identify:
+        # the engine holds the force over each step: the identifier integrates it as such
         ids = [AlgebraicIdentifier(IdentifierParams(gravity_m_s2=spec.gravity_m_s2, damping_N_s_m=b,
-                                                    mass_guess_kg=m0)) for m0 in spec.initial_masses_kg]
+                                                    mass_guess_kg=m0, force_zoh=True))
+               for m0 in spec.initial_masses_kg]
     else:
         ids = [AlgebraicIdentifier(IdentifierParams()) for _ in range(3)]
     ip = np.ascontiguousarray(np.stack([ident.pack() for ident in ids]))
