@@ -66,7 +66,7 @@ class CtrlStatus(IntFlag):
     WINDUP_FROZEN = 2
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def ctrl_step(kind, p, s, l, ld, rp, rv, ra, m_hat, dt, F):
     """One control step for the three legs; fills ``F`` and returns the status bitmask."""
     fmax = p[0]

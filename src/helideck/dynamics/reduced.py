@@ -121,7 +121,7 @@ def reduced_matrices(p, q, qd, M, C, g):
     g[2] = -m * grav * l * ca * sb
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def reduced_qdd(p, q, qd, F, qdd):
     """``q'' = M^{-1} (B_u (F - b l') - h - g)`` with ``h = C q'`` in closed form; allocation-free.
 

@@ -27,15 +27,18 @@ from helideck.dynamics.reduced import reduced_qdd
 from helideck.dynamics.rigid import NW_RIGID, rigid_accel, rigid_qdd, rigid_state
 from helideck.kinematics._kernels import OK, fk_one, ik_one
 
-__all__ = ["PLANT_REDUCED", "PLANT_RIGID", "PLANT_DECOUPLED", "simulate_kernel", "NW_ENGINE"]
+__all__ = ["PLANT_REDUCED", "PLANT_RIGID", "PLANT_DECOUPLED", "RK4", "SEMI_IMPLICIT_EULER", "simulate_kernel",
+           "NW_ENGINE"]
 
 PLANT_REDUCED = 0
 PLANT_RIGID = 1
 PLANT_DECOUPLED = 2
+RK4 = 0
+SEMI_IMPLICIT_EULER = 1
 NW_ENGINE = NW_RIGID + 40  # + FK scratch (11) + q/q' copies
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _deriv(plant, pp, G, g_B, x, F, dx, wk, L, ld, pose, q, qd, qdd):
     """State derivative; ``x = (q, q')`` for reduced/rigid, ``(l, l')`` for decoupled.
 
@@ -59,7 +62,7 @@ def _deriv(plant, pp, G, g_B, x, F, dx, wk, L, ld, pose, q, qd, qdd):
     return ok
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _measure(plant, pp, G, g_B, x, wk, L, ld, pose, phi):
     """Leg lengths/speeds and the platform pose of a state.
 
@@ -92,11 +95,13 @@ def simulate_kernel(plant, pp, G, g_B, x0,
                     ctrl_kind, cp, cs,
                     act_kind, ap, acs,
                     ident_on, ip, ist,
-                    ref, noise, t0, dt, n,
+                    ref, noise, t0, dt, n, integrator,
                     out_x, out_L, out_ld, out_pose, out_Fc, out_Fa, out_m, out_flags, x_final):
     """Run ``n`` steps. Returns the number of steps completed (``< n``: the plant left its workspace).
 
     ``ref`` (n, 3, 3): per step, leg [position, velocity, acceleration] x leg.
+    ``integrator``: ``RK4`` (default, 4th order) or ``SEMI_IMPLICIT_EULER`` (1st order, symplectic,
+    one model evaluation per step: for speed studies; it reuses the measured state).
     ``noise`` (n, 3): additive leg-length measurement noise [m].
     ``acs`` (3, na): actuator states; ``ip`` (3, np) and ``ist`` (3, ni): identifier parameters
     (each leg its own initial guess) and states. ``x_final`` receives the state after the last step,
@@ -160,6 +165,18 @@ def simulate_kernel(plant, pp, G, g_B, x0,
             out_Fa[k, i] = Fa[i]
             out_m[k, i] = mh[i]
         out_flags[k] = flags
+        if integrator == SEMI_IMPLICIT_EULER:
+            if plant == PLANT_RIGID:
+                ok = rigid_accel(G, pp, Fa, g_B, wk, qdds, L, ld)
+            else:
+                ok = _deriv(plant, pp, G, g_B, x, Fa, k1, wk, Ls, lds, ps, qs, qds, qdds)
+            if not ok:
+                x_final[:] = x
+                return k
+            for i in range(3):
+                x[3 + i] += dt * qdds[i]
+                x[i] += dt * x[3 + i]
+            continue
         # RK4, forces held; the rigid plant's first stage reuses the measured state
         if plant == PLANT_RIGID:
             for i in range(3):

@@ -24,7 +24,9 @@ from helideck.dynamics.statics import payload_forces
 from helideck.errors import ParameterError, check_finite, check_positive
 from helideck.kinematics.exact import ExactKinematics
 from helideck.params.records import Design
-from helideck.plants.engine import PLANT_DECOUPLED, PLANT_REDUCED, PLANT_RIGID, simulate_kernel
+from helideck.plants.engine import (
+    PLANT_DECOUPLED, PLANT_REDUCED, PLANT_RIGID, RK4, SEMI_IMPLICIT_EULER, simulate_kernel,
+)
 from helideck.plants.result import SimResult
 
 __all__ = ["TrackSpec", "run_track", "CONTROLLERS", "PLANTS", "TABLE_5_4"]
@@ -67,6 +69,7 @@ class TrackSpec:
     mass_step: tuple[float, float] | None = None  # (time [s], added mass [kg]) -- identification restart demo
     com_height_m: float = 0.01
     thickness_m: float = 0.02
+    integrator: str = "rk4"  # or "semi-implicit-euler" (first order, one model evaluation per step)
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
@@ -86,6 +89,8 @@ class TrackSpec:
         check_positive("noise_m", self.noise_m, strict=False)
         for i, m in enumerate(self.initial_masses_kg):
             check_positive(f"initial_masses_kg[{i}]", m)
+        if self.integrator not in ("rk4", "semi-implicit-euler"):
+            raise ParameterError("integrator", self.integrator, "'rk4' or 'semi-implicit-euler'")
         if self.dt_s > 0.02:
             raise ParameterError("dt_s", self.dt_s, "<= 0.02 s")
         if self.duration_s / self.dt_s > 5e6:
@@ -195,6 +200,7 @@ def run_track(design: Design, spec: TrackSpec) -> SimResult:
                                ctrl.kind, ctrl._p, ctrl._s, ap_rec.kind, ap, acs,
                                spec.identify, ip, ist,
                                ref[sl], noise[sl], k0 * spec.dt_s, spec.dt_s, k1 - k0,
+                               RK4 if spec.integrator == "rk4" else SEMI_IMPLICIT_EULER,
                                out["x"][sl], out["L"][sl], out["ld"][sl], out["pose"][sl], out["Fc"][sl],
                                out["Fa"][sl], out["m"][sl], flags[sl], x_end)
         return k0 + done, x_end
