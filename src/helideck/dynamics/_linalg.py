@@ -10,8 +10,8 @@ from numba import njit
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def solve3(a00, a01, a02, a10, a11, a12, a20, a21, a22, b0, b1, b2, out):
-    """Solve a 3x3 system; returns the determinant (0: singular, ``out`` untouched)."""
+def solve3o(a00, a01, a02, a10, a11, a12, a20, a21, a22, b0, b1, b2, out, off):
+    """:func:`solve3` writing the solution to ``out[off:off + 3]`` (no array views needed)."""
     c00 = a11 * a22 - a12 * a21
     c01 = a12 * a20 - a10 * a22
     c02 = a10 * a21 - a11 * a20
@@ -25,10 +25,16 @@ def solve3(a00, a01, a02, a10, a11, a12, a20, a21, a22, b0, b1, b2, out):
     c20 = a01 * a12 - a02 * a11
     c21 = a02 * a10 - a00 * a12
     c22 = a00 * a11 - a01 * a10
-    out[0] = (c00 * b0 + c10 * b1 + c20 * b2) * inv
-    out[1] = (c01 * b0 + c11 * b1 + c21 * b2) * inv
-    out[2] = (c02 * b0 + c12 * b1 + c22 * b2) * inv
+    out[off] = (c00 * b0 + c10 * b1 + c20 * b2) * inv
+    out[off + 1] = (c01 * b0 + c11 * b1 + c21 * b2) * inv
+    out[off + 2] = (c02 * b0 + c12 * b1 + c22 * b2) * inv
     return det
+
+
+@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def solve3(a00, a01, a02, a10, a11, a12, a20, a21, a22, b0, b1, b2, out):
+    """Solve a 3x3 system into ``out[0:3]``; returns the determinant (0: singular, ``out`` untouched)."""
+    return solve3o(a00, a01, a02, a10, a11, a12, a20, a21, a22, b0, b1, b2, out, 0)
 
 
 @njit(cache=True, nogil=True, error_model="numpy", inline="always")
@@ -52,24 +58,3 @@ def inv3(A, out):
     out[2, 2] = (A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]) * inv
     return det
 
-
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def solve3o(a00, a01, a02, a10, a11, a12, a20, a21, a22, b0, b1, b2, out, off):
-    """:func:`solve3` writing the solution to ``out[off:off + 3]`` (no array views needed)."""
-    c00 = a11 * a22 - a12 * a21
-    c01 = a12 * a20 - a10 * a22
-    c02 = a10 * a21 - a11 * a20
-    det = a00 * c00 + a01 * c01 + a02 * c02
-    if det == 0.0:
-        return 0.0
-    inv = 1.0 / det
-    c10 = a02 * a21 - a01 * a22
-    c11 = a00 * a22 - a02 * a20
-    c12 = a01 * a20 - a00 * a21
-    c20 = a01 * a12 - a02 * a11
-    c21 = a02 * a10 - a00 * a12
-    c22 = a00 * a11 - a01 * a10
-    out[off] = (c00 * b0 + c10 * b1 + c20 * b2) * inv
-    out[off + 1] = (c01 * b0 + c11 * b1 + c21 * b2) * inv
-    out[off + 2] = (c02 * b0 + c12 * b1 + c22 * b2) * inv
-    return det
