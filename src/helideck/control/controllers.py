@@ -41,6 +41,11 @@ from typing import Sequence
 import numpy as np
 from numba import njit
 
+#: Only "approximate functions": lets LLVM fuse sin/cos into one sincos call (on this libm the values
+#: were bit-identical to plain sin/cos over 1e6 samples; every accuracy test runs with it). No nnan/ninf:
+#: the NaN checks must stay.
+_FM = {"afn"}
+
 from helideck.errors import ParameterError, check_finite, check_positive
 
 __all__ = [
@@ -66,7 +71,7 @@ class CtrlStatus(IntFlag):
     WINDUP_FROZEN = 2
 
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, inline="always")
 def ctrl_step(kind, p, s, l, ld, rp, rv, ra, m_hat, dt, F):
     """One control step for the three legs; fills ``F`` and returns the status bitmask."""
     fmax = p[0]

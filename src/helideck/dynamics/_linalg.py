@@ -8,8 +8,13 @@ from __future__ import annotations
 
 from numba import njit
 
+#: Only "approximate functions": lets LLVM fuse sin/cos into one sincos call (on this libm the values
+#: were bit-identical to plain sin/cos over 1e6 samples; every accuracy test runs with it). No nnan/ninf:
+#: the NaN checks must stay.
+_FM = {"afn"}
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, inline="always")
 def solve3o(a00, a01, a02, a10, a11, a12, a20, a21, a22, b0, b1, b2, out, off):
     """:func:`solve3` writing the solution to ``out[off:off + 3]`` (no array views needed)."""
     c00 = a11 * a22 - a12 * a21
@@ -31,13 +36,13 @@ def solve3o(a00, a01, a02, a10, a11, a12, a20, a21, a22, b0, b1, b2, out, off):
     return det
 
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, inline="always")
 def solve3(a00, a01, a02, a10, a11, a12, a20, a21, a22, b0, b1, b2, out):
     """Solve a 3x3 system into ``out[0:3]``; returns the determinant (0: singular, ``out`` untouched)."""
     return solve3o(a00, a01, a02, a10, a11, a12, a20, a21, a22, b0, b1, b2, out, 0)
 
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, inline="always")
 def inv3(A, out):
     """Inverse of a 3x3 array into ``out``; returns the determinant."""
     c00 = A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1]

@@ -33,6 +33,11 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+#: Only "approximate functions": lets LLVM fuse sin/cos into one sincos call (on this libm the values
+#: were bit-identical to plain sin/cos over 1e6 samples; every accuracy test runs with it). No nnan/ninf:
+#: the NaN checks must stay.
+_FM = {"afn"}
+
 from helideck.dynamics._linalg import solve3
 from helideck.dynamics.body import RigidBody
 from helideck.errors import check_positive
@@ -85,7 +90,7 @@ class ReducedParams:
         return np.array([[1.0, 1.0, 1.0], [0.0, -self.d2, self.d3], [-self.d1p, self.d2p, self.d3p]])
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
 def reduced_matrices(p, q, qd, M, C, g):
     """Fill ``M``, ``C`` (Christoffel), ``g`` at ``(q, q')``; ``q = (z, alpha, beta)``."""
     m = p[0]
@@ -121,7 +126,7 @@ def reduced_matrices(p, q, qd, M, C, g):
     g[2] = -m * grav * l * ca * sb
 
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, inline="always")
 def reduced_qdd(p, q, qd, F, qdd):
     """``q'' = M^{-1} (B_u (F - b l') - h - g)`` with ``h = C q'`` in closed form; allocation-free.
 

@@ -33,6 +33,11 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
+#: Only "approximate functions": lets LLVM fuse sin/cos into one sincos call (on this libm the values
+#: were bit-identical to plain sin/cos over 1e6 samples; every accuracy test runs with it). No nnan/ninf:
+#: the NaN checks must stay.
+_FM = {"afn"}
+
 from helideck.dynamics._linalg import solve3, solve3o
 from helideck.dynamics.body import LegInertia, RigidBody, combine
 from helideck.errors import check_positive
@@ -72,12 +77,12 @@ class RigidParams:
                          *self.damping_N_s_m], float)
 
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, inline="always")
 def _cross(ax, ay, az, bx, by, bz):
     return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
 def rigid_state(G, rp, q, qd, g_B, wk, pose, lengths, ldot):
     """Kinematic quantities of a state, stored in ``wk``; returns False if the IK fails.
 
@@ -213,7 +218,7 @@ def rigid_state(G, rp, q, qd, g_B, wk, pose, lengths, ldot):
     return True
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
 def rigid_qdd(G, rp, q, qd, F, g_B, wk, qdd, lengths, ldot, pose):
     """Accelerations ``q''`` of the exact rigid model; returns False if the state is not assemblable."""
     if not rigid_state(G, rp, q, qd, g_B, wk, pose, lengths, ldot):
@@ -221,7 +226,7 @@ def rigid_qdd(G, rp, q, qd, F, g_B, wk, qdd, lengths, ldot, pose):
     return rigid_accel(G, rp, F, g_B, wk, qdd, lengths, ldot)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
 def rigid_accel(G, rp, F, g_B, wk, qdd, lengths, ldot):
     """The force-dependent half of :func:`rigid_qdd`, on a ``wk`` filled by :func:`rigid_state`.
 

@@ -31,6 +31,11 @@ import math
 import numpy as np
 from numba import njit
 
+#: Only "approximate functions": lets LLVM fuse sin/cos into one sincos call (on this libm the values
+#: were bit-identical to plain sin/cos over 1e6 samples; every accuracy test runs with it). No nnan/ninf:
+#: the NaN checks must stay.
+_FM = {"afn"}
+
 # Status codes (mirrored by exact.Status).
 OK = 0
 STROKE = 1
@@ -45,7 +50,7 @@ STEP_TOL = 3e-9
 _PAIRS = ((0, 1), (1, 2), (2, 0))  # f1: B1B2, f2: B2B3, f3: B3B1 as in (4.12)
 
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, inline="always")
 def ik_one(G, z, al, be, pose, lengths):
     """Exact IK of one pose. Fills ``pose = (x, y, z, alpha, beta, gamma)`` and ``lengths``.
 
@@ -156,7 +161,7 @@ def ik_one(G, z, al, be, pose, lengths):
     return OK
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
 def ik_batch(G, q, pose, lengths, status):
     """IK over ``q[:, (z, alpha, beta)]``."""
     for k in range(q.shape[0]):
@@ -180,7 +185,7 @@ def _store(phi, p0, p1, p2, work, B0x, B0y, B0z, B1x, B1y, B1z, B2x, B2y, B2z):
     work[8] = B2z
 
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, inline="always")
 def _newton(G, lengths, phi, tol, max_iter, work):
     """Damped Newton on the triangle-side equations (4.12) in ``phi``.
 
@@ -303,7 +308,7 @@ def _newton(G, lengths, phi, tol, max_iter, work):
             return it, res
 
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, inline="always")
 def pose_from_points(G, work, pose):
     """Platform pose from the joint centres ``work[0:9]`` (exact when (4.12) holds).
 
@@ -361,7 +366,7 @@ def _in_revolute_range(G, phi):
     return abs(phi[0] - h) <= lim and abs(phi[1] - h) <= lim and abs(phi[2] - h) <= lim
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
 def _continuation(G, lengths, phi, tol, max_iter, work):
     """Follow the working assembly branch from the home pose to ``lengths``.
 
@@ -391,7 +396,7 @@ def _continuation(G, lengths, phi, tol, max_iter, work):
     return OK, total
 
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, inline="always")
 def fk_one(G, lengths, phi, pose, check_stroke, tol, max_iter, work):
     """Exact FK of one set of leg lengths, warm-started from ``phi`` (updated in place).
 
@@ -425,7 +430,7 @@ def fk_one(G, lengths, phi, pose, check_stroke, tol, max_iter, work):
     return st
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
 def fk_batch(G, lengths, phi0, pose, phi, info, status, check_stroke, tol, max_iter):
     """FK over ``lengths[k]``; each sample starts from ``phi0`` (cold) ."""
     work = np.empty(11)
@@ -437,7 +442,7 @@ def fk_batch(G, lengths, phi0, pose, phi, info, status, check_stroke, tol, max_i
         info[k, 1] = work[10]
 
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, inline="always")
 def leg_angles(G, pose, phi):
     """Leg angles ``phi_i`` of a pose: ``atan2(L_i . e_z, L_i . w_i)``."""
     ca = math.cos(pose[3])
@@ -461,7 +466,7 @@ def leg_angles(G, pose, phi):
         phi[i] = math.atan2(Lz, Lx * G[9 + i, 0] + Ly * G[9 + i, 1])
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
 def leg_angles_batch(G, pose, phi):
     for k in range(pose.shape[0]):
         leg_angles(G, pose[k], phi[k])

@@ -20,6 +20,11 @@ import math
 import numpy as np
 from numba import njit
 
+#: Only "approximate functions": lets LLVM fuse sin/cos into one sincos call (on this libm the values
+#: were bit-identical to plain sin/cos over 1e6 samples; every accuracy test runs with it). No nnan/ninf:
+#: the NaN checks must stay.
+_FM = {"afn"}
+
 from helideck.control.controllers import ctrl_step
 from helideck.control.identification import ident_step
 from helideck.dynamics.actuators import IDEAL, actuator_step
@@ -38,7 +43,7 @@ SEMI_IMPLICIT_EULER = 1
 NW_ENGINE = NW_RIGID + 40  # + FK scratch (11) + q/q' copies
 
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, inline="always")
 def _deriv(plant, pp, G, g_B, x, F, dx, wk, L, ld, pose, q, qd, qdd):
     """State derivative; ``x = (q, q')`` for reduced/rigid, ``(l, l')`` for decoupled.
 
@@ -62,7 +67,7 @@ def _deriv(plant, pp, G, g_B, x, F, dx, wk, L, ld, pose, q, qd, qdd):
     return ok
 
 
-@njit(cache=True, nogil=True, error_model="numpy", inline="always")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, inline="always")
 def _measure(plant, pp, G, g_B, x, wk, L, ld, pose, phi):
     """Leg lengths/speeds and the platform pose of a state.
 
@@ -90,7 +95,7 @@ def _measure(plant, pp, G, g_B, x, wk, L, ld, pose, phi):
     return rigid_state(G, pp, q, qd, g_B, wk, pose, L, ld)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
 def simulate_kernel(plant, pp, G, g_B, x0,
                     ctrl_kind, cp, cs,
                     act_kind, ap, acs,
