@@ -32,8 +32,8 @@ from helideck.dynamics.reduced import reduced_qdd
 from helideck.dynamics.rigid import NW_RIGID, rigid_accel, rigid_qdd, rigid_state
 from helideck.kinematics._kernels import OK, fk_one, ik_one
 
-__all__ = ["PLANT_REDUCED", "PLANT_RIGID", "PLANT_DECOUPLED", "RK4", "SEMI_IMPLICIT_EULER", "simulate_kernel",
-           "NW_ENGINE"]
+__all__ = ["PLANT_REDUCED", "PLANT_RIGID", "PLANT_DECOUPLED", "PLANT_FUNCTIONS", "RK4", "SEMI_IMPLICIT_EULER",
+           "simulate_kernel", "NW_ENGINE"]
 
 PLANT_REDUCED = 0
 PLANT_RIGID = 1
@@ -43,52 +43,70 @@ SEMI_IMPLICIT_EULER = 1
 NW_ENGINE = NW_RIGID + 40  # + FK scratch (11) + q/q' copies
 
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, inline="always")
-def _deriv(plant, pp, G, g_B, x, F, dx, wk, L, ld, pose, q, qd, qdd):
-    """State derivative; ``x = (q, q')`` for reduced/rigid, ``(l, l')`` for decoupled.
+# Plant functions. Each plant gets its own three functions with one signature; the engine takes them as
+# first-class function arguments, so numba compiles one specialised loop per plant (a runtime switch
+# over all plants inside one loop kept the rigid model's call alive in every loop and cost ~40 %).
+# x = (q, q') for reduced/rigid, (l, l') for decoupled; q, qd, qdd are 3-element scratch arrays.
 
-    ``q``, ``qd``, ``qdd`` are 3-element scratch arrays: copying into them is cheaper than
-    creating array views in the loop.
-    """
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
+def deriv_reduced(pp, G, g_B, x, F, dx, wk, L, ld, pose, q, qd, qdd):
     for i in range(3):
         q[i] = x[i]
         qd[i] = x[3 + i]
         dx[i] = x[3 + i]
-    if plant == PLANT_REDUCED:
-        ok = reduced_qdd(pp, q, qd, F, qdd) != 0.0
-    elif plant == PLANT_RIGID:
-        ok = rigid_qdd(G, pp, q, qd, F, g_B, wk, qdd, L, ld, pose)
-    else:  # decoupled: pp = m(3), b(3), g_along(3)
-        for i in range(3):
-            qdd[i] = (F[i] - pp[3 + i] * qd[i]) / pp[i] - pp[6 + i]
-        ok = True
+    ok = reduced_qdd(pp, q, qd, F, qdd) != 0.0
     for i in range(3):
         dx[3 + i] = qdd[i]
     return ok
 
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, inline="always")
-def _measure(plant, pp, G, g_B, x, wk, L, ld, pose, phi):
-    """Leg lengths/speeds and the platform pose of a state.
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
+def deriv_rigid(pp, G, g_B, x, F, dx, wk, L, ld, pose, q, qd, qdd):
+    for i in range(3):
+        q[i] = x[i]
+        qd[i] = x[3 + i]
+        dx[i] = x[3 + i]
+    ok = rigid_qdd(G, pp, q, qd, F, g_B, wk, qdd, L, ld, pose)
+    for i in range(3):
+        dx[3 + i] = qdd[i]
+    return ok
 
-    rigid: exact (and ``wk`` is left filled for :func:`rigid_accel`); reduced: exact IK lengths and the
-    model's own leg rates ``B_u^T q'`` (its vertical-leg assumption); decoupled: the state itself, pose
-    by the exact FK.
-    """
-    if plant == PLANT_REDUCED:
-        if ik_one(G, x[0], x[1], x[2], pose, L) != OK:
-            return False
-        ld[0] = x[3] - pp[5] * x[5]
-        ld[1] = x[3] - pp[6] * x[4] + pp[8] * x[5]
-        ld[2] = x[3] + pp[7] * x[4] + pp[9] * x[5]
-        return True
-    if plant == PLANT_DECOUPLED:
-        for i in range(3):
-            L[i] = x[i]
-            ld[i] = x[3 + i]
-        return fk_one(G, L, phi, pose, False, 4e-14 * G[18, 2] ** 2, 40, wk[NW_RIGID:NW_RIGID + 11]) == 0
-    q = wk[NW_RIGID + 11:NW_RIGID + 14]
-    qd = wk[NW_RIGID + 14:NW_RIGID + 17]
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
+def first_rigid(pp, G, g_B, x, F, dx, wk, L, ld, pose, q, qd, qdd):
+    """First stage on the state just measured: reuse the kinematics already in ``wk``."""
+    for i in range(3):
+        dx[i] = x[3 + i]
+    ok = rigid_accel(G, pp, F, g_B, wk, qdd, L, ld)
+    for i in range(3):
+        dx[3 + i] = qdd[i]
+    return ok
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
+def deriv_decoupled(pp, G, g_B, x, F, dx, wk, L, ld, pose, q, qd, qdd):
+    """``m_i l'' + b_i l' = F_i - m_i g_i``; ``pp = m(3), b(3), g_along(3)``."""
+    for i in range(3):
+        dx[i] = x[3 + i]
+        dx[3 + i] = (F[i] - pp[3 + i] * x[3 + i]) / pp[i] - pp[6 + i]
+    return True
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
+def measure_reduced(pp, G, g_B, x, wk, L, ld, pose, phi, q, qd):
+    """Exact IK lengths and the model's own leg rates ``B_u^T q'`` (its vertical-leg assumption)."""
+    if ik_one(G, x[0], x[1], x[2], pose, L) != OK:
+        return False
+    ld[0] = x[3] - pp[5] * x[5]
+    ld[1] = x[3] - pp[6] * x[4] + pp[8] * x[5]
+    ld[2] = x[3] + pp[7] * x[4] + pp[9] * x[5]
+    return True
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
+def measure_rigid(pp, G, g_B, x, wk, L, ld, pose, phi, q, qd):
+    """Exact lengths and speeds; leaves ``wk`` filled for :func:`first_rigid`."""
     for i in range(3):
         q[i] = x[i]
         qd[i] = x[3 + i]
@@ -96,13 +114,32 @@ def _measure(plant, pp, G, g_B, x, wk, L, ld, pose, phi):
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
-def simulate_kernel(plant, pp, G, g_B, x0,
+def measure_decoupled(pp, G, g_B, x, wk, L, ld, pose, phi, q, qd):
+    """The state itself; the platform pose by the exact FK (warm-started)."""
+    for i in range(3):
+        L[i] = x[i]
+        ld[i] = x[3 + i]
+    return fk_one(G, L, phi, pose, False, 4e-14 * G[18, 2] ** 2, 40, wk[NW_RIGID:NW_RIGID + 11]) == 0
+
+
+#: (measure, first stage, other stages) per plant kind.
+PLANT_FUNCTIONS = {
+    PLANT_REDUCED: (measure_reduced, deriv_reduced, deriv_reduced),
+    PLANT_RIGID: (measure_rigid, first_rigid, deriv_rigid),
+    PLANT_DECOUPLED: (measure_decoupled, deriv_decoupled, deriv_decoupled),
+}
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
+def simulate_kernel(measure, first, deriv, pp, G, g_B, x0,
                     ctrl_kind, cp, cs,
                     act_kind, ap, acs,
                     ident_on, ip, ist,
                     ref, noise, t0, dt, n, integrator,
                     out_x, out_L, out_ld, out_pose, out_Fc, out_Fa, out_m, out_flags, x_final):
     """Run ``n`` steps. Returns the number of steps completed (``< n``: the plant left its workspace).
+
+    ``measure``, ``first``, ``deriv``: the plant's functions (:data:`PLANT_FUNCTIONS`).
 
     ``ref`` (n, 3, 3): per step, leg [position, velocity, acceleration] x leg.
     ``integrator``: ``RK4`` (default, 4th order) or ``SEMI_IMPLICIT_EULER`` (1st order, symplectic,
@@ -140,7 +177,7 @@ def simulate_kernel(plant, pp, G, g_B, x0,
     ra = np.empty(3)
     for k in range(n):
         t = t0 + k * dt
-        if not _measure(plant, pp, G, g_B, x, wk, L, ld, pose, phi):
+        if not measure(pp, G, g_B, x, wk, L, ld, pose, phi, qs, qds):
             x_final[:] = x
             return k
         for i in range(3):
@@ -170,43 +207,29 @@ def simulate_kernel(plant, pp, G, g_B, x0,
             out_Fa[k, i] = Fa[i]
             out_m[k, i] = mh[i]
         out_flags[k] = flags
-        if integrator == SEMI_IMPLICIT_EULER:
-            if plant == PLANT_RIGID:
-                ok = rigid_accel(G, pp, Fa, g_B, wk, qdds, L, ld)
-            else:
-                ok = _deriv(plant, pp, G, g_B, x, Fa, k1, wk, Ls, lds, ps, qs, qds, qdds)
-            if not ok:
-                x_final[:] = x
-                return k
-            for i in range(3):
-                x[3 + i] += dt * qdds[i]
-                x[i] += dt * x[3 + i]
-            continue
-        # RK4, forces held; the rigid plant's first stage reuses the measured state
-        if plant == PLANT_RIGID:
-            for i in range(3):
-                k1[i] = x[3 + i]
-            if not rigid_accel(G, pp, Fa, g_B, wk, qdds, L, ld):
-                x_final[:] = x
-                return k
-            for i in range(3):
-                k1[3 + i] = qdds[i]
-        elif not _deriv(plant, pp, G, g_B, x, Fa, k1, wk, Ls, lds, ps, qs, qds, qdds):
+        # the first stage is evaluated on the measured state (the rigid plant reuses its kinematics)
+        if not first(pp, G, g_B, x, Fa, k1, wk, L, ld, pose, qs, qds, qdds):
             x_final[:] = x
             return k
+        if integrator == SEMI_IMPLICIT_EULER:
+            for i in range(3):
+                x[3 + i] += dt * k1[3 + i]
+                x[i] += dt * x[3 + i]
+            continue
+        # RK4, forces held
         for i in range(6):
             xs[i] = x[i] + 0.5 * dt * k1[i]
-        if not _deriv(plant, pp, G, g_B, xs, Fa, k2, wk, Ls, lds, ps, qs, qds, qdds):
+        if not deriv(pp, G, g_B, xs, Fa, k2, wk, Ls, lds, ps, qs, qds, qdds):
             x_final[:] = x
             return k
         for i in range(6):
             xs[i] = x[i] + 0.5 * dt * k2[i]
-        if not _deriv(plant, pp, G, g_B, xs, Fa, k3, wk, Ls, lds, ps, qs, qds, qdds):
+        if not deriv(pp, G, g_B, xs, Fa, k3, wk, Ls, lds, ps, qs, qds, qdds):
             x_final[:] = x
             return k
         for i in range(6):
             xs[i] = x[i] + dt * k3[i]
-        if not _deriv(plant, pp, G, g_B, xs, Fa, k4, wk, Ls, lds, ps, qs, qds, qdds):
+        if not deriv(pp, G, g_B, xs, Fa, k4, wk, Ls, lds, ps, qs, qds, qdds):
             x_final[:] = x
             return k
         for i in range(6):
