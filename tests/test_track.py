@@ -78,6 +78,17 @@ def test_reduced_and_rigid_agree_when_legs_are_tracked(proto):
         assert r.pose[-1, 4] == pytest.approx(math.radians(-5), abs=1e-6)
 
 
+@pytest.mark.parametrize("plant, controller", [("reduced", "pid"), ("rigid", "gpi"), ("rigid", "adrc")])
+def test_fast_integrator_matches_rk4(proto, plant, controller):
+    """The semi-implicit Euler mode (one model evaluation per step) stays within 5 um and 1e-3 deg of RK4."""
+    kw = dict(roll_rad=math.radians(10), pitch_rad=math.radians(-10), controller=controller, plant=plant)
+    a = run_track(proto, TrackSpec(**kw, integrator="rk4"))
+    b = run_track(proto, TrackSpec(**kw, integrator="semi-implicit-euler"))
+    assert np.abs(a.lengths - b.lengths).max() < 5e-6
+    assert np.degrees(np.abs(a.pose[:, 3:5] - b.pose[:, 3:5])).max() < 1e-3
+    assert np.abs(a.lengths - b.lengths).max() > 0  # really a different integrator
+
+
 def test_la23_cannot_follow_a_5_s_move(proto):
     """At ~5 mm/s the LA23 needs ~15 s for 10 deg of roll: the run shows it (speed limit flagged)."""
     r = run_track(proto, TrackSpec(roll_rad=math.radians(10), actuator="linak-la23", duration_s=6.0))
@@ -137,7 +148,8 @@ def test_cli_track_json_keys(capsys):
     (["--gain", "kp"], "--gain = 'kp'"),
     (["--roll", "14", "--pitch", "14"], "stroke"),
     (["--roll", "20"], "--roll = 20"),
-    (["--dt", "0.1"], "dt"),
+    (["--dt", "0.1"], "--dt = 0.1"),
+    (["--integrator", "euler"], "--integrator = 'euler'"),
     (["--actuator", "nope"], "nope"),
 ])
 def test_cli_track_bad_input(capsys, args, needle):

@@ -361,6 +361,7 @@ def track(
     duration: Annotated[float, typer.Option("--duration", help="Simulated time [s].")] = 8.0,
     move_time: Annotated[float, typer.Option("--move-time", help="Duration of the rest-to-rest move [s].")] = 5.0,
     dt: Annotated[float, typer.Option("--dt", help="Control and integration step [s].")] = 1e-3,
+    integrator: Annotated[str, typer.Option("--integrator", help="rk4 | semi-implicit-euler (fast, first order).")] = "rk4",
     noise: Annotated[float, typer.Option("--noise", help="Leg-length measurement noise, RMS [m].")] = 0.0,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the measurement noise.")] = 1,
     plot: Annotated[Optional[Path], typer.Option("--plot", help="Write a PNG of the run.")] = None,
@@ -386,6 +387,10 @@ def track(
     check_positive("--duration", duration)
     check_positive("--move-time", move_time)
     check_positive("--dt", dt)
+    if dt > 0.02:
+        raise ParameterError("--dt", dt, "<= 0.02 s")
+    if integrator not in ("rk4", "semi-implicit-euler"):
+        raise ParameterError("--integrator", integrator, "'rk4' or 'semi-implicit-euler'")
     check_positive("--noise", noise, strict=False)
     gains = {}
     for item in gain or []:
@@ -413,7 +418,7 @@ def track(
         damping_N_s_m=damping, gains=gains, identify=identify,
         initial_masses_kg=tuple(initial_masses) if initial_masses else (8.0, 30.0, 20.0),
         gravity_m_s2=0.0 if no_gravity else design.gravity_m_s2, duration_s=duration, t_move_s=move_time,
-        dt_s=dt, noise_m=noise, seed=seed,
+        dt_s=dt, noise_m=noise, seed=seed, integrator=integrator,
     )
     res = run_track(design, spec)
     m = res.metrics
