@@ -1,0 +1,79 @@
+"""MuJoCo virtual prototype: generated models compile, step, match the exact FK, and stay in sync."""
+
+import math
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from helideck.dynamics.body import LegInertia
+from helideck.errors import ParameterError
+from helideck.kinematics import ExactKinematics
+from helideck.kinematics.rotations import matrix_to_rpy
+from helideck.params import available_presets, load_preset
+from helideck.plants.mjcf import MjcfOptions, build_mjcf, home_leg_lengths
+
+from conftest import random_workspace_poses
+
+ROOT = Path(__file__).resolve().parents[1]
+MODELS = sorted((ROOT / "models").glob("*/scene.xml"))
+
+
+def test_every_preset_has_a_saved_model():
+    assert {p.parent.name for p in MODELS} == set(available_presets())
+
+
+@pytest.mark.parametrize("scene", MODELS, ids=lambda p: p.parent.name)
+def test_saved_model_compiles_steps_and_is_in_sync(scene):
+    m = mujoco.MjModel.from_xml_path(str(scene))
+    d = mujoco.MjData(m)
+    for _ in range(200):
+        mujoco.mj_step(m, d)
+    assert np.all(np.isfinite(d.qpos))
+    assert m.neq == 3 and m.nu == 3 and m.nsensor == 12
+    assert m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT  # contacts off
+    fresh = build_mjcf(load_preset(scene.parent.name))
+    assert (scene.parent / "helideck.xml").read_text() == fresh, "run scripts/generate_models.py"
+
+
+@pytest.mark.parametrize("name", ["prototype", "conventional"])
+def test_settled_pose_equals_exact_fk(name):
+    """Gravity off, slides servoed to the IK lengths of 50 seeded poses: MuJoCo's assembly = exact FK
+    (issue: 0.01 deg and 0.1 mm; measured ~1e-10)."""
+    design = load_preset(name)
+    kin = ExactKinematics(design)
+    lh = home_leg_lengths(design)
+    xml = build_mjcf(design, options=MjcfOptions(gravity_m_s2=0.0, actuator="position", slide_damping_N_s_m=500.0,
+                                                 hinge_damping_N_m_s=5.0))
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    sl = [m.jnt_qposadr[m.joint(f"slide{i + 1}").id] for i in range(3)]
+    adr = m.jnt_qposadr[m.joint("platform_free").id]
+    for q in random_workspace_poses(kin, 50, seed=4):
+        target = kin.ik(*q).lengths
+        mujoco.mj_resetData(m, d)
+        d.ctrl[:] = target - lh
+        for _ in range(2000):
+            mujoco.mj_step(m, d)
+        L = lh + d.qpos[sl]
+        fk = kin.fk(L, check_limits=False).pose
+        R = np.empty(9)
+        mujoco.mju_quat2Mat(R, d.qpos[adr + 3:adr + 7])
+        rpy = matrix_to_rpy(R.reshape(3, 3))
+        assert np.abs(d.qpos[adr:adr + 3] - fk[:3]).max() < 1e-7  # 1e-4 mm
+        assert np.degrees(np.abs(rpy - fk[3:])).max() < 1e-5
+        assert np.abs(L - target).max() < 1e-6
+
+
+def test_massless_legs_are_refused():
+    with pytest.raises(ParameterError, match="legs"):
+        build_mjcf(load_preset("prototype"), legs=LegInertia())
+
+
+def test_options_validated():
+    with pytest.raises(ParameterError, match="connect_solref"):
+        MjcfOptions(timestep_s=0.002, connect_solref=(0.002, 1.0))
+    with pytest.raises(ParameterError, match="actuator"):
+        MjcfOptions(actuator="hydraulic")
+    _ = math
