@@ -77,3 +77,24 @@ def test_options_validated():
     with pytest.raises(ParameterError, match="actuator"):
         MjcfOptions(actuator="hydraulic")
     _ = math
+
+
+def test_table_5_3_remapped_leg_angles_match_adams():
+    """ADAMS's phi2/phi3 read as (180 - phi3, phi2): within 0.01 deg; alpha/beta within 0.07 deg (thesis: ~0.06)."""
+    from helideck.studies.virtual_prototype import table_5_3
+
+    t = table_5_3(load_preset("prototype"))
+    phis = [abs(r[6]) for r in t.rows if r[1].startswith("phi")]
+    angles = [abs(r[5]) for r in t.rows if r[1] in ("alpha", "beta")]
+    assert max(phis) < 0.01 + 0.005  # ADAMS prints 2 decimals
+    assert max(angles) < 0.07
+    assert max(abs(r[7]) for r in t.rows) < 1e-6  # MuJoCo = exact FK
+
+
+def test_loop_closure_under_a_tenth_of_a_mm_with_the_default_solref():
+    from helideck.studies.virtual_prototype import loop_closure_table
+
+    t = loop_closure_table(load_preset("prototype"))
+    default = [r for r in t.rows if r[0] == 1e-3 and r[1] == "0.002 1"]
+    assert default and default[0][3] < 0.1 and default[0][4]
+    assert any(not r[4] for r in t.rows)  # a softer constraint really violates the bound
