@@ -98,3 +98,63 @@ def test_loop_closure_under_a_tenth_of_a_mm_with_the_default_solref():
     default = [r for r in t.rows if r[0] == 1e-3 and r[1] == "0.002 1"]
     assert default and default[0][3] < 0.1 and default[0][4]
     assert any(not r[4] for r in t.rows)  # a softer constraint really violates the bound
+
+
+@pytest.mark.parametrize("roll, pitch", [(15.0, 0.0), (10.0, 10.0)])
+def test_rigid_agrees_with_mujoco_with_the_same_inertias(roll, pitch):
+    """Co-simulation: the same PID and references on the exact rigid model and on MuJoCo (issue: 0.1 deg)."""
+    from helideck.plants.mjcf import DEFAULT_LEGS
+    from helideck.studies.track import TrackSpec, run_track
+
+    d = load_preset("prototype")
+    kw = dict(roll_rad=math.radians(roll), pitch_rad=math.radians(pitch), leg_inertia=DEFAULT_LEGS, duration_s=6.0)
+    a = run_track(d, TrackSpec(plant="rigid", **kw))
+    b = run_track(d, TrackSpec(plant="mujoco", **kw))
+    assert a.completed and b.completed
+    assert np.degrees(np.abs(a.pose[:, 3:5] - b.pose[:, 3:5])).max() < 0.01
+    assert b.metrics["max_loop_gap_m"] < 1e-4
+
+
+def test_constraint_violation_is_reported():
+    """A loop-closure gap above the threshold stops the run and names the joint."""
+    from helideck.plants.mujoco_plant import ConstraintViolationError
+    from helideck.studies import track as T
+
+    d = load_preset("prototype")
+    orig = T._run_mujoco
+
+    def strict(*a, **k):  # same run, 1 nm threshold
+        import helideck.plants.mujoco_plant as MP
+
+        real = MP.simulate_mujoco
+
+        def tight(*args):
+            args = list(args)
+            args[26] = 1e-9
+            return real(*args)
+
+        T_sim = MP.simulate_mujoco
+        MP.simulate_mujoco = tight
+        try:
+            return orig(*a, **k)
+        finally:
+            MP.simulate_mujoco = T_sim
+
+    T._run_mujoco = strict
+    try:
+        with pytest.raises(ConstraintViolationError, match="spherical joint"):
+            T.run_track(d, T.TrackSpec(roll_rad=0.1, plant="mujoco", duration_s=0.5))
+    finally:
+        T._run_mujoco = orig
+
+
+def test_cli_track_on_mujoco(capsys):
+    import json
+
+    from helideck.cli.app import main
+
+    rc = main(["track", "--roll", "10", "--plant", "mujoco", "--duration", "3", "--move-time", "2", "--json"])
+    out, err = capsys.readouterr()
+    d = json.loads(out)
+    assert rc == 0 and set(d) == {"max_tracking_error_m", "final_attitude_error_deg", "peak_force_N"}
+    assert abs(d["final_attitude_error_deg"]["roll"]) < 1e-3

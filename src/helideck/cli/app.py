@@ -349,7 +349,7 @@ def track(
     pitch: Annotated[float, typer.Option("--pitch", help="Target pitch [deg].")] = 0.0,
     z: Annotated[Optional[float], typer.Option("--z", help="Target platform-centre height [m].")] = None,
     controller: Annotated[str, typer.Option("--controller", help="pid | gpi | gpi-cubic | adrc | adaptive-pid")] = "pid",
-    plant: Annotated[str, typer.Option("--plant", help="reduced | rigid | decoupled")] = "rigid",
+    plant: Annotated[str, typer.Option("--plant", help="reduced | rigid | decoupled | mujoco")] = "rigid",
     actuator: Annotated[str, typer.Option("--actuator", help="ideal | linak-la23")] = "ideal",
     platform_mass: Annotated[float, typer.Option("--platform-mass", help="Moving mass [kg] (Table 5.4: 8.9).")] = 8.9,
     controller_mass: Annotated[Optional[float], typer.Option("--controller-mass", help="Mass the controller assumes [kg].")] = None,

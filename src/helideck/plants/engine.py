@@ -33,7 +33,7 @@ from helideck.dynamics.rigid import NW_RIGID, rigid_accel, rigid_qdd, rigid_stat
 from helideck.kinematics._kernels import OK, fk_one, ik_one
 
 __all__ = ["PLANT_REDUCED", "PLANT_RIGID", "PLANT_DECOUPLED", "PLANT_FUNCTIONS", "RK4", "SEMI_IMPLICIT_EULER",
-           "simulate_kernel", "NW_ENGINE"]
+           "simulate_kernel", "control_tick", "NW_ENGINE"]
 
 PLANT_REDUCED = 0
 PLANT_RIGID = 1
@@ -122,6 +122,33 @@ def measure_decoupled(pp, G, g_B, x, wk, L, ld, pose, phi, q, qd):
     return fk_one(G, L, phi, pose, False, 4e-14 * G[18, 2] ** 2, 40, wk[NW_RIGID:NW_RIGID + 11]) == 0
 
 
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, inline="always")
+def control_tick(ctrl_kind, cp, cs, act_kind, ap, acs, ident_on, ip, ist, t, k, L, ld, noise, ref, dt,
+                 Lm, rp, rv, ra, mh, Fc, Fa):
+    """Identifiers, controller and actuators for one step on measured ``L``, ``ld``; returns the flags.
+
+    ``Fa`` holds the previous applied force on entry (the identifiers need it) and the new one on exit.
+    Shared by this engine and the MuJoCo co-simulation.
+    """
+    for i in range(3):
+        Lm[i] = L[i] + noise[k, i]
+    if ident_on:
+        for i in range(3):
+            mh[i] = ident_step(ip[i], ist[i], t, Lm[i], Fa[i])
+    for i in range(3):
+        rp[i] = ref[k, 0, i]
+        rv[i] = ref[k, 1, i]
+        ra[i] = ref[k, 2, i]
+    flags = ctrl_step(ctrl_kind, cp, cs, Lm, ld, rp, rv, ra, mh, dt, Fc)
+    if act_kind == IDEAL:
+        for i in range(3):
+            Fa[i] = Fc[i]
+    else:
+        for i in range(3):
+            Fa[i] = actuator_step(act_kind, ap, acs[i], Fc[i], L[i], ld[i], dt)
+    return flags
+
+
 #: (measure, first stage, other stages) per plant kind.
 PLANT_FUNCTIONS = {
     PLANT_REDUCED: (measure_reduced, deriv_reduced, deriv_reduced),
@@ -180,22 +207,8 @@ def simulate_kernel(measure, first, deriv, pp, G, g_B, x0,
         if not measure(pp, G, g_B, x, wk, L, ld, pose, phi, qs, qds):
             x_final[:] = x
             return k
-        for i in range(3):
-            Lm[i] = L[i] + noise[k, i]
-        if ident_on:
-            for i in range(3):
-                mh[i] = ident_step(ip[i], ist[i], t, Lm[i], Fa[i])
-        for i in range(3):
-            rp[i] = ref[k, 0, i]
-            rv[i] = ref[k, 1, i]
-            ra[i] = ref[k, 2, i]
-        flags = ctrl_step(ctrl_kind, cp, cs, Lm, ld, rp, rv, ra, mh, dt, Fc)
-        if act_kind == IDEAL:
-            for i in range(3):
-                Fa[i] = Fc[i]
-        else:
-            for i in range(3):
-                Fa[i] = actuator_step(act_kind, ap, acs[i], Fc[i], L[i], ld[i], dt)
+        flags = control_tick(ctrl_kind, cp, cs, act_kind, ap, acs, ident_on, ip, ist, t, k, L, ld, noise, ref, dt,
+                             Lm, rp, rv, ra, mh, Fc, Fa)
         # record the state at t with the commands applied over [t, t + dt)
         for i in range(6):
             out_x[k, i] = x[i]

@@ -17,7 +17,7 @@ from helideck.control.controllers import ADRC, GPI, PID, AdaptivePID, Controller
 from helideck.control.identification import AlgebraicIdentifier, IdentifierParams
 from helideck.control.trajectory import joint_reference
 from helideck.dynamics.actuators import ActuatorParams, load_actuator_preset, new_state
-from helideck.dynamics.body import RigidBody, disc
+from helideck.dynamics.body import LegInertia, RigidBody, disc
 from helideck.dynamics.reduced import ReducedParams
 from helideck.dynamics.rigid import RigidParams
 from helideck.dynamics.statics import payload_forces
@@ -27,12 +27,13 @@ from helideck.params.records import Design
 from helideck.plants.engine import (
     PLANT_DECOUPLED, PLANT_FUNCTIONS, PLANT_REDUCED, PLANT_RIGID, RK4, SEMI_IMPLICIT_EULER, simulate_kernel,
 )
+from helideck.plants.mjcf import DEFAULT_LEGS
 from helideck.plants.result import SimResult
 
 __all__ = ["TrackSpec", "run_track", "CONTROLLERS", "PLANTS", "TABLE_5_4"]
 
 CONTROLLERS = ("pid", "gpi", "gpi-cubic", "adrc", "adaptive-pid")
-PLANTS = {"reduced": PLANT_REDUCED, "rigid": PLANT_RIGID, "decoupled": PLANT_DECOUPLED}
+PLANTS = {"reduced": PLANT_REDUCED, "rigid": PLANT_RIGID, "decoupled": PLANT_DECOUPLED, "mujoco": -1}
 
 #: Table 5.4 of the thesis: M = 8.9 kg (m_i = M/3), k_p = 212, k_i = 8, k_d = 22.
 TABLE_5_4 = {"mass_kg": 8.9, "kp": 212.0, "ki": 8.0, "kd": 22.0}
@@ -69,6 +70,7 @@ class TrackSpec:
     mass_step: tuple[float, float] | None = None  # (time [s], added mass [kg]) -- identification restart demo
     com_height_m: float = 0.01
     thickness_m: float = 0.02
+    leg_inertia: LegInertia | None = None  # rigid: massless by default; mujoco: plants.mjcf.DEFAULT_LEGS
     integrator: str = "rk4"  # or "semi-implicit-euler" (first order, one model evaluation per step)
 
     def __post_init__(self) -> None:
@@ -146,11 +148,12 @@ def run_track(design: Design, spec: TrackSpec) -> SimResult:
     body = disc(spec.platform_mass_kg, geo.platform_radius_m, spec.thickness_m, com_height_m=spec.com_height_m)
     gB = np.array([0.0, 0.0, -spec.gravity_m_s2])
     b = spec.damping_N_s_m
+    legs = spec.leg_inertia if spec.leg_inertia is not None else (DEFAULT_LEGS if spec.plant == "mujoco" else LegInertia())
     if spec.plant == "reduced":
         pp = ReducedParams.from_body(geo, body, damping_N_s_m=(b, b, b), gravity_m_s2=spec.gravity_m_s2).pack()
         x0 = np.array([home.pose[2], 0.0, 0.0, 0.0, 0.0, 0.0])
-    elif spec.plant == "rigid":
-        pp = RigidParams(body, damping_N_s_m=(b, b, b)).pack(geo)
+    elif spec.plant in ("rigid", "mujoco"):
+        pp = RigidParams(body, legs, damping_N_s_m=(b, b, b)).pack(geo)
         x0 = np.array([home.pose[2], 0.0, 0.0, 0.0, 0.0, 0.0])
     else:
         m_leg = spec.platform_mass_kg / 3.0
@@ -192,6 +195,10 @@ def run_track(design: Design, spec: TrackSpec) -> SimResult:
     out = {k: np.zeros((n, 6)) for k in ("x", "pose")}
     out.update({k: np.zeros((n, 3)) for k in ("L", "ld", "Fc", "Fa", "m")})
     flags = np.zeros(n, dtype=np.int64)
+
+    if spec.plant == "mujoco":
+        return _run_mujoco(design, spec, kin, body, legs, ref, noise, ctrl, ap_rec, ap, acs, ip, ist, t, n, out,
+                           flags, target, true_share)
 
     def segment(k0: int, k1: int, x_start: np.ndarray, pp_seg: np.ndarray) -> tuple[int, np.ndarray]:
         sl = slice(k0, k1)
@@ -235,6 +242,47 @@ def run_track(design: Design, spec: TrackSpec) -> SimResult:
                 "actuator": ap_rec.name},
     )
     res.metrics = _metrics(res, spec, target.pose, true_share)
+    return res
+
+
+def _run_mujoco(design, spec, kin, body, legs, ref, noise, ctrl, ap_rec, ap, acs, ip, ist, t, n, out, flags,
+                target, true_share) -> SimResult:
+    """The same run on the MuJoCo virtual prototype (``plant="mujoco"``)."""
+    import mujoco
+
+    from helideck.plants.mjcf import MjcfOptions, build_mjcf, home_leg_lengths
+    from helideck.plants.mujoco_plant import ConstraintViolationError, mujoco_indices, simulate_mujoco
+
+    if spec.mass_step is not None:
+        raise ParameterError("mass_step", spec.mass_step, "None on the mujoco plant (not supported yet)")
+    opts = MjcfOptions(timestep_s=spec.dt_s, gravity_m_s2=spec.gravity_m_s2, slide_damping_N_s_m=spec.damping_N_s_m)
+    m = mujoco.MjModel.from_xml_string(build_mjcf(design, body=body, legs=legs, options=opts))
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    idx = mujoco_indices(m)
+    lh = home_leg_lengths(design)
+    gap_info = np.array([-1.0, 0.0, 0.0])
+    done = simulate_mujoco(m._address, d._address, d.qpos, d.qvel, d.ctrl, d.site_xpos, idx["slide_q"],
+                           idx["slide_v"], idx["platform_q"], idx["tips"], idx["plat"], lh,
+                           ctrl.kind, ctrl._p, ctrl._s, ap_rec.kind, ap, acs, spec.identify, ip, ist, ref, noise, 0.0,
+                           spec.dt_s, n, 1e-3, out["L"], out["ld"], out["pose"], out["Fc"], out["Fa"], out["m"],
+                           flags, gap_info)
+    if gap_info[0] >= 0:
+        raise ConstraintViolationError(
+            f"spherical joint {int(gap_info[0]) + 1}: loop-closure gap {1000 * gap_info[1]:.3g} mm exceeds 1 mm at "
+            f"t = {gap_info[2]:.4g} s (stiffer connect solref or a smaller step)")
+    sl = slice(0, done)
+    pose = out["pose"][sl]
+    res = SimResult(
+        t=t[sl], q=pose[:, 2:5].copy(), qd=np.gradient(pose[:, 2:5], spec.dt_s, axis=0) if done > 1 else pose[:, 2:5] * 0,
+        lengths=out["L"][sl], ldot=out["ld"][sl], pose=pose, ref=ref[sl], F_cmd=out["Fc"][sl], F_act=out["Fa"][sl],
+        mass_hat=out["m"][sl], flags=flags[sl], completed=done >= n,
+        inputs={"design": design.name, "spec": _spec_dict(spec), "target_pose": target.pose.tolist(),
+                "true_mass_kg": true_share.tolist(), "controller_gains": ctrl._gains().tolist(),
+                "actuator": ap_rec.name, "mujoco": mujoco.__version__, "max_loop_gap_m": float(gap_info[1])},
+    )
+    res.metrics = _metrics(res, spec, target.pose, true_share)
+    res.metrics["max_loop_gap_m"] = float(gap_info[1])
     return res
 
 

@@ -1,0 +1,135 @@
+"""Co-simulation on the MuJoCo virtual prototype: the same controllers, identifiers and actuator
+models as the numba engine, stepping MuJoCo at the control rate.
+
+The whole loop runs in numba: MuJoCo's ``mj_step`` is called through ctypes on the model and data of
+the Python bindings (``MjModel._address``), and the state is read from the bindings' zero-copy views
+of ``qpos``, ``qvel`` and ``site_xpos``. The loop therefore runs at close to the raw ``mj_step`` rate.
+Because the C function's address is baked into the compiled loop, this kernel is not cached on disk.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import glob
+import math
+import os
+from functools import lru_cache
+
+import numpy as np
+from numba import njit
+
+from helideck.errors import HelideckError
+from helideck.plants.engine import control_tick
+
+__all__ = ["ConstraintViolationError", "mj_step_cfunc", "mujoco_indices", "simulate_mujoco"]
+
+
+class ConstraintViolationError(HelideckError, ArithmeticError):
+    """A loop-closure (spherical-joint) constraint drifted past its threshold during a run."""
+
+
+@lru_cache(maxsize=1)
+def mj_step_cfunc():
+    """``mj_step(const mjModel*, mjData*)`` from the MuJoCo library bundled with the bindings."""
+    import mujoco
+
+    here = os.path.dirname(mujoco.__file__)
+    libs = sorted(glob.glob(os.path.join(here, "libmujoco.so*")) + glob.glob(os.path.join(here, "libmujoco*.dylib"))
+                  + glob.glob(os.path.join(here, "mujoco.dll")))
+    if not libs:
+        raise HelideckError(f"MuJoCo library not found next to the bindings in {here}")
+    lib = ctypes.CDLL(libs[0])
+    f = lib.mj_step
+    f.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+    f.restype = None
+    return f
+
+
+def mujoco_indices(m) -> dict[str, np.ndarray]:
+    """qpos/qvel addresses of the slides and the platform, and the site pairs of the loops."""
+    import mujoco
+
+    sl = np.array([m.jnt_qposadr[m.joint(f"slide{i + 1}").id] for i in range(3)], np.int64)
+    sv = np.array([m.jnt_dofadr[m.joint(f"slide{i + 1}").id] for i in range(3)], np.int64)
+    pf = int(m.jnt_qposadr[m.joint("platform_free").id])
+    tips = np.array([m.site(f"leg{i + 1}_tip").id for i in range(3)], np.int64)
+    plat = np.array([m.site(f"platform_b{i + 1}").id for i in range(3)], np.int64)
+    _ = mujoco
+    return {"slide_q": sl, "slide_v": sv, "platform_q": np.array([pf], np.int64), "tips": tips, "plat": plat}
+
+
+def _make_kernel():
+    step = mj_step_cfunc()
+
+    @njit(nogil=True, error_model="numpy")
+    def kernel(m_addr, d_addr, qpos, qvel, ctrl, site_xpos, sl, sv, pf, tips, plat, l_home,
+               ctrl_kind, cp, cs, act_kind, ap, acs, ident_on, ip, ist, ref, noise, t0, dt, n, gap_max,
+               out_L, out_ld, out_pose, out_Fc, out_Fa, out_m, out_flags, gap_info):
+        Lm = np.empty(3)
+        rp = np.empty(3)
+        rv = np.empty(3)
+        ra = np.empty(3)
+        mh = np.zeros(3)
+        Fc = np.empty(3)
+        Fa = np.zeros(3)
+        L = np.empty(3)
+        ld = np.empty(3)
+        for k in range(n):
+            t = t0 + k * dt
+            for i in range(3):
+                L[i] = l_home[i] + qpos[sl[i]]
+                ld[i] = qvel[sv[i]]
+            flags = control_tick(ctrl_kind, cp, cs, act_kind, ap, acs, ident_on, ip, ist, t, k, L, ld, noise, ref,
+                                 dt, Lm, rp, rv, ra, mh, Fc, Fa)
+            # platform pose from the free joint (w, x, y, z) -> R -> (alpha, beta, gamma) of Rx Ry Rz
+            p0 = pf[0]
+            w = qpos[p0 + 3]
+            x = qpos[p0 + 4]
+            y = qpos[p0 + 5]
+            z = qpos[p0 + 6]
+            R02 = 2.0 * (x * z + w * y)
+            R12 = 2.0 * (y * z - w * x)
+            R22 = 1.0 - 2.0 * (x * x + y * y)
+            R00 = 1.0 - 2.0 * (y * y + z * z)
+            R01 = 2.0 * (x * y - w * z)
+            out_pose[k, 0] = qpos[p0]
+            out_pose[k, 1] = qpos[p0 + 1]
+            out_pose[k, 2] = qpos[p0 + 2]
+            out_pose[k, 3] = math.atan2(-R12, R22)
+            out_pose[k, 4] = math.atan2(R02, math.sqrt(R00 * R00 + R01 * R01))
+            out_pose[k, 5] = math.atan2(-R01, R00)
+            for i in range(3):
+                out_L[k, i] = L[i]
+                out_ld[k, i] = ld[i]
+                out_Fc[k, i] = Fc[i]
+                out_Fa[k, i] = Fa[i]
+                out_m[k, i] = mh[i]
+                ctrl[i] = Fa[i]
+            out_flags[k] = flags
+            step(m_addr, d_addr)
+            if k % 50 == 0:
+                for i in range(3):
+                    dx = site_xpos[tips[i], 0] - site_xpos[plat[i], 0]
+                    dy = site_xpos[tips[i], 1] - site_xpos[plat[i], 1]
+                    dz = site_xpos[tips[i], 2] - site_xpos[plat[i], 2]
+                    gap = math.sqrt(dx * dx + dy * dy + dz * dz)
+                    if gap > gap_info[1]:
+                        gap_info[1] = gap
+                    if not (gap <= gap_max):
+                        gap_info[0] = i
+                        gap_info[2] = t
+                        return k + 1
+        return n
+
+    return kernel
+
+
+_KERNEL = None
+
+
+def simulate_mujoco(*args):
+    """Run the co-simulation kernel (compiled on first use; see :func:`_make_kernel` for the arguments)."""
+    global _KERNEL
+    if _KERNEL is None:
+        _KERNEL = _make_kernel()
+    return _KERNEL(*args)
