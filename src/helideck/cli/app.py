@@ -494,9 +494,16 @@ def reproduce(
         rep = reproduce_kinematics(proto, conv)
         prog.update(task, advance=1, description="closed-loop runs")
         ctl = reproduce_control(proto)
-        from helideck.studies.virtual_prototype import loop_closure_table, table_5_3
+        from helideck.studies.virtual_prototype import (
+            loop_closure_table,
+            plant_comparison_table,
+            table_5_3,
+            wood_aluminium_table,
+        )
 
-        ctl.tables.extend([table_5_3(proto), loop_closure_table(proto)])
+        prog.update(task, description="MuJoCo virtual prototype")
+        ctl.tables.extend([table_5_3(proto), loop_closure_table(proto), plant_comparison_table(proto),
+                           wood_aluminium_table(proto)])
         prog.update(task, advance=1, description="writing tables")
         prov = provenance({"presets": {"prototype": str(proto), "conventional": str(conv)}})
         write_reproduction(out, rep, prov, progress=lambda s: prog.update(task, description=s), control=ctl)

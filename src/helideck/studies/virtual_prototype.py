@@ -103,3 +103,60 @@ def loop_closure_table(design: Design) -> Table:
         rows=tuple(rows), digits=4,
         source="helideck MuJoCo model; gap = distance between leg tip and platform joint site after settling 3 s",
     )
+
+
+def plant_comparison_table(design: Design, duration_s: float = 8.0) -> Table:
+    """Reduced, rigid and MuJoCo on the thesis manoeuvres with the same controller and inertias."""
+    from helideck.plants.mjcf import DEFAULT_LEGS
+    from helideck.studies.reproduce_control import MANOEUVRES, _stroke_for
+    from helideck.studies.track import TrackSpec, run_track
+
+    rows = []
+    for label, roll, pitch in MANOEUVRES:
+        d = _stroke_for(design, roll, pitch)
+        runs = {}
+        for plant in ("reduced", "rigid", "mujoco"):
+            spec = TrackSpec(roll_rad=math.radians(roll), pitch_rad=math.radians(pitch), plant=plant,
+                             leg_inertia=None if plant == "reduced" else DEFAULT_LEGS, duration_s=duration_s)
+            runs[plant] = run_track(d, spec)
+        ref = runs["mujoco"]
+        for plant, r in runs.items():
+            n = min(r.t.size, ref.t.size)
+            da = math.degrees(float(np.abs(r.pose[:n, 3] - ref.pose[:n, 3]).max()))
+            db = math.degrees(float(np.abs(r.pose[:n, 4] - ref.pose[:n, 4]).max()))
+            rows.append((label, plant, max(r.metrics["max_tracking_error_m"]),
+                         r.metrics["final_attitude_error_deg"]["roll"], r.metrics["final_attitude_error_deg"]["pitch"],
+                         da, db))
+    return Table(
+        key="plants_vs_mujoco", title="Thesis manoeuvres on the reduced, rigid and MuJoCo plants (same PID, k_i = 800)",
+        columns=("manoeuvre", "plant", "max leg tracking error [m]", "final roll error [deg]", "final pitch error [deg]",
+                 "max |alpha - alpha_mujoco| [deg]", "max |beta - beta_mujoco| [deg]"),
+        rows=tuple(rows), digits=5,
+        source="Thesis §5.4 (Fig. 5.11-5.16); helideck MuJoCo model; rigid and MuJoCo with the same LA23-class legs,"
+               " the reduced model with massless legs (its assumption)",
+    )
+
+
+def wood_aluminium_table(design: Design, duration_s: float = 8.0) -> Table:
+    """IJARS Fig. 16-19 on MuJoCo: wood 9 kg vs aluminium 56.1 kg, fixed-mass PID vs identified mass."""
+    from helideck.studies.track import TrackSpec, run_track
+
+    rows = []
+    for label, mass in (("wood", 9.0), ("aluminium", 56.1)):
+        for ident in (False, True):
+            spec = TrackSpec(roll_rad=math.radians(10), controller="adaptive-pid" if ident else "pid", plant="mujoco",
+                             platform_mass_kg=mass, controller_mass_kg=8.9, identify=ident,
+                             initial_masses_kg=(8.0, 30.0, 20.0), duration_s=duration_s)
+            r = run_track(design, spec)
+            m = r.metrics
+            rows.append((label, mass, "identified" if ident else "fixed 8.9 kg", max(m["max_tracking_error_m"]),
+                         m["final_attitude_error_deg"]["roll"], max(m["peak_force_N"]),
+                         ", ".join(f"{v:.2f}" for v in m["identified_mass_kg"]) if ident else "-"))
+    return Table(
+        key="wood_aluminium_mujoco", title="IJARS Fig. 16-19 on MuJoCo: platform mass vs the controller's mass",
+        columns=("platform", "mass [kg]", "controller mass", "max leg tracking error [m]", "final roll error [deg]",
+                 "peak force [N]", "identified per leg [kg]"),
+        rows=tuple(rows), digits=5,
+        source="Thesis Annex D (IJARS 2019, Fig. 16-19); alpha = 10 deg; weight feed-forward from the controller's"
+               " mass; identified masses include the legs' share on MuJoCo",
+    )
