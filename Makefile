@@ -26,6 +26,7 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(PY) benchmarks/bench_kinematics.py
 	$(PY) benchmarks/bench_closed_loop.py
+	$(PY) benchmarks/bench_mujoco.py
 
 clean:
 	rm -rf $(VENV) $(OUT) build src/*.egg-info
