@@ -18,7 +18,6 @@ import sys
 import time
 
 import mujoco
-import numpy as np
 from numba import njit
 
 import helideck.plants.mujoco_plant as MP

@@ -136,7 +136,6 @@ def rigid_state(G, rp, q, qd, g_B, wk, pose, lengths, ldot):
     wk[27 + (7)] = sa
     wk[27 + (8)] = ca * cb
     # constraint rows K_c = [u, (r x u)^T E]; split into q = (z, a, b) and d = (x, y, g) columns
-    Kcd = wk[87:96].reshape((3, 3))  # temporaries live in the work buffer: no allocation per call
     for i in range(3):
         ux = G[6 + i, 0]
         uy = G[6 + i, 1]

@@ -66,13 +66,10 @@ def ik_one(G, z, al, be, pose, lengths):
     sb = math.sin(be)
     # R_ab = Rx(al) Ry(be)
     r00 = cb
-    r02 = sb
     r10 = sa * sb
     r11 = ca
-    r12 = -sa * cb
     r20 = -ca * sb
     r21 = sa
-    r22 = ca * cb
     k0 = 0.0
     k1 = 0.0
     k2 = 0.0
