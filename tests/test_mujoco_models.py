@@ -158,3 +158,27 @@ def test_cli_track_on_mujoco(capsys):
     d = json.loads(out)
     assert rc == 0 and set(d) == {"max_tracking_error_m", "final_attitude_error_deg", "peak_force_N"}
     assert abs(d["final_attitude_error_deg"]["roll"]) < 1e-3
+
+
+def test_moving_base_carries_the_locked_mechanism():
+    """The base driven by a mocap body (deck motion): with the slides held at home, the platform keeps
+    its home pose relative to the base (within the servo compliance) while the base rolls and heaves."""
+    d = load_preset("prototype")
+    m = mujoco.MjModel.from_xml_string(build_mjcf(d, options=MjcfOptions(
+        moving_base=True, actuator="position", slide_damping_N_s_m=500.0, hinge_damping_N_m_s=5.0)))
+    data = mujoco.MjData(m)
+    mid = m.body("base_target").mocapid[0]
+    worst = 0.0
+    for k in range(3000):
+        t = k * m.opt.timestep
+        a = math.radians(5.0) * math.sin(2 * math.pi * 0.3 * t)
+        data.mocap_pos[mid] = [0.0, 0.0, 0.2 * math.sin(2 * math.pi * 0.1 * t)]
+        data.mocap_quat[mid] = [math.cos(a / 2), math.sin(a / 2), 0.0, 0.0]
+        mujoco.mj_step(m, data)
+        if k > 500:
+            inv, rel = np.empty(4), np.empty(4)
+            mujoco.mju_negQuat(inv, data.xquat[m.body("base").id])
+            mujoco.mju_mulQuat(rel, inv, data.xquat[m.body("platform").id])
+            worst = max(worst, 2 * math.degrees(math.acos(min(1.0, abs(rel[0])))))
+    assert worst < 0.01
+    assert abs(data.xpos[m.body("base").id][2] - 0.2 * math.sin(2 * math.pi * 0.1 * 2.999)) < 1e-3
