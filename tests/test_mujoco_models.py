@@ -182,3 +182,16 @@ def test_moving_base_carries_the_locked_mechanism():
             worst = max(worst, 2 * math.degrees(math.acos(min(1.0, abs(rel[0])))))
     assert worst < 0.01
     assert abs(data.xpos[m.body("base").id][2] - 0.2 * math.sin(2 * math.pi * 0.1 * 2.999)) < 1e-3
+
+
+def test_touchdown_loads_and_reidentification():
+    """300 kg mock-up at 1 m/s: static tyre load = (m + struts) g / 4, a dynamic overload, and the mass
+    each actuator carries re-identified after touchdown."""
+    from helideck.studies.touchdown import TouchdownSpec, run_touchdown
+
+    res, rep = run_touchdown(load_preset("prototype"), TouchdownSpec(duration_s=2.5))
+    static = (300.0 + 4 * 0.5) * 9.80665 / 4
+    assert rep["static_tyre_load_N"] == pytest.approx([static] * 4, rel=0.01)
+    assert rep["tyre_load_factor"] > 1.5
+    assert rep["identified_mass_kg"] == pytest.approx(rep["true_mass_share_kg"], rel=0.02)
+    assert rep["touchdown_time_s"] == pytest.approx(0.03 / 1.0, abs=0.01)

@@ -453,6 +453,39 @@ def track(
 
 
 @app.command()
+def touchdown(
+    mass: Annotated[float, typer.Option("--mass", help="Helicopter (mock-up) mass [kg].")] = 300.0,
+    sink_rate: Annotated[float, typer.Option("--sink-rate", help="Sink rate at contact [m/s] (limit 2.5).")] = 1.0,
+    gear_scale: Annotated[float, typer.Option("--gear-scale", help="Gear scale vs the AS565 Panther.")] = 0.2,
+    duration: Annotated[float, typer.Option("--duration", help="Simulated time [s].")] = 3.0,
+    no_identify: Annotated[bool, typer.Option("--no-identify", help="Fixed-mass PID instead of the adaptive one.")] = False,
+    preset: PresetOpt = None,
+    config: ConfigOpt = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """A helicopter lands on the deck of the MuJoCo virtual prototype (work in progress, issue 4)."""
+    from helideck.errors import ParameterError, check_positive
+    from helideck.io.config import resolve_design
+    from helideck.studies.touchdown import TouchdownSpec, run_touchdown
+
+    check_positive("--mass", mass)
+    check_positive("--sink-rate", sink_rate, strict=False)
+    if sink_rate > 2.5:
+        raise ParameterError("--sink-rate", sink_rate, "<= 2.5 m/s (the gear's design limit)")
+    check_positive("--gear-scale", gear_scale)
+    check_positive("--duration", duration)
+    design = resolve_design(preset, config)
+    spec = TouchdownSpec(mass_kg=mass, sink_rate_m_s=sink_rate, gear_scale=gear_scale, duration_s=duration,
+                         controller="pid" if no_identify else "adaptive-pid", identify=not no_identify)
+    _, rep = run_touchdown(design, spec)
+    if as_json:
+        _emit(rep)
+        return
+    rows = [(k, json.dumps(v) if isinstance(v, list) else f"{v}") for k, v in rep.items()]
+    _print_kv(f"touchdown - {mass:g} kg at {sink_rate:g} m/s on {design.name}", rows)
+
+
+@app.command()
 def reproduce(
     out: Annotated[Path, typer.Option("--out", help="Output directory.")] = Path("out/reproduce"),
     preset: PresetOpt = None,

@@ -22,7 +22,8 @@ Laws (``e = l - l_d``, per leg, ``m`` the mass carried by the leg):
   ``s^n + k_{n-1} s^{n-1} + ... + k_0``. With the measured speed the order-4 law rejects a ramp
   disturbance and the order-6 law a cubic one; with the integral reconstructor (as the papers
   write it) each rejects one degree less (docs/control.md).
-* ``AdaptivePID``: the PID with ``m`` taken from the online identifier.
+* ``AdaptivePID``: the PID with ``m`` taken from the online identifier; the static weight
+  feedforward ``force_ff_N`` scales with it (``ff m_hat / m``).
 * ``ADRC`` (linear, Gao 2003): extended state observer of ``l'' = u/m + f`` with bandwidth
   ``w_o`` and a PD with bandwidth ``w_c`` on the estimated state, ``F = m (u0 - f_hat)``. The
   static feedforward ``force_ff_N`` only initialises ``f_hat`` (the ESO then tracks it).
@@ -97,7 +98,8 @@ def ctrl_step(kind, p, s, l, ld, rp, rv, ra, m_hat, dt, F):
             ed = vel - rv[i]
             if kind == PID_KIND:
                 u = ra[i] - p[11] * ed - p[9] * e - p[10] * s[o + 0]
-                f = m * u + p[4 + i] * ld[i] + p[15 + i]
+                # the static feedforward scales with the mass in use (the identified one when adaptive)
+                f = m * u + p[4 + i] * ld[i] + p[15 + i] * (m / p[1 + i])
             elif kind == GPI4_KIND:
                 u = ra[i] - p[12] * ed - p[11] * e - p[10] * s[o + 0] - p[9] * s[o + 1]
                 f = m * u + p[15 + i]

@@ -26,7 +26,7 @@ from numba import njit
 _FM = {"afn"}
 
 from helideck.control.controllers import ctrl_step
-from helideck.control.identification import ident_step
+from helideck.control.identification import S_EVER_VALID, ident_step
 from helideck.dynamics.actuators import IDEAL, actuator_step
 from helideck.dynamics.reduced import reduced_qdd
 from helideck.dynamics.rigid import NW_RIGID, rigid_accel, rigid_qdd, rigid_state
@@ -124,17 +124,20 @@ def measure_decoupled(pp, G, g_B, x, wk, L, ld, pose, phi, q, qd):
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM, inline="always")
 def control_tick(ctrl_kind, cp, cs, act_kind, ap, acs, ident_on, ip, ist, t, k, L, ld, noise, ref, dt,
-                 Lm, rp, rv, ra, mh, Fc, Fa):
+                 Lm, rp, rv, ra, mh, me, Fc, Fa):
     """Identifiers, controller and actuators for one step on measured ``L``, ``ld``; returns the flags.
 
     ``Fa`` holds the previous applied force on entry (the identifiers need it) and the new one on exit.
+    ``me`` receives the identifiers' outputs (their initial guesses until a first valid estimate);
+    ``mh``, what the controller uses, stays 0 (= its nominal mass) until an estimate has been valid.
     Shared by this engine and the MuJoCo co-simulation.
     """
     for i in range(3):
         Lm[i] = L[i] + noise[k, i]
     if ident_on:
         for i in range(3):
-            mh[i] = ident_step(ip[i], ist[i], t, Lm[i], Fa[i])
+            me[i] = ident_step(ip[i], ist[i], t, Lm[i], Fa[i])
+            mh[i] = me[i] if ist[i, S_EVER_VALID] > 0.5 else 0.0
     for i in range(3):
         rp[i] = ref[k, 0, i]
         rv[i] = ref[k, 1, i]
@@ -188,6 +191,7 @@ def simulate_kernel(measure, first, deriv, pp, G, g_B, x0,
     Fc = np.empty(3)
     Fa = np.zeros(3)
     mh = np.zeros(3)
+    me = np.zeros(3)
     k1 = np.empty(6)
     k2 = np.empty(6)
     k3 = np.empty(6)
@@ -208,7 +212,7 @@ def simulate_kernel(measure, first, deriv, pp, G, g_B, x0,
             x_final[:] = x
             return k
         flags = control_tick(ctrl_kind, cp, cs, act_kind, ap, acs, ident_on, ip, ist, t, k, L, ld, noise, ref, dt,
-                             Lm, rp, rv, ra, mh, Fc, Fa)
+                             Lm, rp, rv, ra, mh, me, Fc, Fa)
         # record the state at t with the commands applied over [t, t + dt)
         for i in range(6):
             out_x[k, i] = x[i]
@@ -218,7 +222,7 @@ def simulate_kernel(measure, first, deriv, pp, G, g_B, x0,
             out_ld[k, i] = ld[i]
             out_Fc[k, i] = Fc[i]
             out_Fa[k, i] = Fa[i]
-            out_m[k, i] = mh[i]
+            out_m[k, i] = me[i]
         out_flags[k] = flags
         # the first stage is evaluated on the measured state (the rigid plant reuses its kinematics)
         if not first(pp, G, g_B, x, Fa, k1, wk, L, ld, pose, qs, qds, qdds):

@@ -33,7 +33,7 @@ from helideck.kinematics.exact import ExactKinematics
 from helideck.kinematics.rotations import rpy_to_matrix
 from helideck.params.records import Design
 
-__all__ = ["MjcfOptions", "build_mjcf", "home_leg_lengths", "platform_quat", "DEFAULT_LEGS"]
+__all__ = ["MjcfOptions", "GearModel", "build_mjcf", "home_leg_lengths", "platform_quat", "DEFAULT_LEGS"]
 
 #: Leg inertia used when none is given: an LA23-class actuator (assumption: piston rod 0.5 kg lumped at
 #: the spherical joint, housing 1.0 kg with its COM 0.15 m from the revolute axis and 0.05 kg m^2 about
@@ -59,6 +59,7 @@ class MjcfOptions:
     force_range_N: float | None = None
     leg_radius_m: float = 0.03
     platform_thickness_m: float = 0.02
+    contacts: bool = False  # only the helicopter's tyres and the deck ever collide
 
     def __post_init__(self) -> None:
         check_positive("timestep_s", self.timestep_s)
@@ -94,9 +95,70 @@ def _v(a) -> str:
     return " ".join(f"{float(x):.12g}" for x in np.ravel(a))
 
 
+@dataclass(frozen=True)
+class GearModel:
+    """A helicopter for touchdown runs: body, four oleo-pneumatic struts and tyres.
+
+    Struts are vertical slide joints (spring ``strut_stiffness_N_m`` preloaded by the static share of the
+    weight at ``strut_static_stroke_m`` compression, damper ``strut_damping_N_s_m``); tyres are sphere
+    geoms whose contact with the deck is a spring-damper (MuJoCo's direct solref ``(-k, -c)``).
+    """
+
+    heli: object  # helideck.dynamics.tyres.Helicopter
+    drop_height_m: float = 0.05  # tyre bottoms above the deck at t = 0
+    sink_rate_m_s: float = 1.0
+    strut_stiffness_N_m: float = 2.0e4
+    strut_damping_N_s_m: float = 1.5e3
+    strut_stroke_m: float = 0.06
+    tyre_stiffness_N_m: float = 1.5e5
+    tyre_damping_N_s_m: float = 1.5e3
+    tyre_radius_m: float = 0.04
+    heading_rad: float = 0.0
+
+    def __post_init__(self) -> None:
+        for n in ("drop_height_m", "strut_stiffness_N_m", "strut_damping_N_s_m", "strut_stroke_m",
+                  "tyre_stiffness_N_m", "tyre_damping_N_s_m", "tyre_radius_m"):
+            check_positive(n, getattr(self, n), strict=n != "drop_height_m")
+        v = check_positive("sink_rate_m_s", self.sink_rate_m_s, strict=False)
+        if v > 2.5:
+            raise ParameterError("sink_rate_m_s", v, "<= 2.5 m/s (the gear's design limit)")
+
+
+def _gear_xml(gm: GearModel, deck_top_z: float, P0: np.ndarray, w) -> None:
+    h = gm.heli
+    m = h.mass_kg
+    cg = np.asarray(h.cg_m_H, float)
+    pts = h.tyre_points_m_H
+    c, s_ = math.cos(gm.heading_rad), math.sin(gm.heading_rad)
+    Rz = np.array([[c, -s_, 0], [s_, c, 0], [0, 0, 1.0]])
+    # helicopter frame origin on the tyre-bottom plane, above the deck centre
+    z0 = deck_top_z + gm.drop_height_m
+    Iyy = m * (h.wheelbase_m ** 2 + 0.5 ** 2) / 12.0
+    Ixx = m * (h.track_m ** 2 + 0.5 ** 2) / 12.0
+    Izz = Ixx + Iyy
+    w(f'    <body name="helicopter" pos="{_v([P0[0], P0[1], z0])}" quat="{_v([math.cos(gm.heading_rad / 2), 0, 0, math.sin(gm.heading_rad / 2)])}">')
+    w('      <freejoint name="heli_free"/>')
+    w(f'      <inertial pos="{_v(cg)}" mass="{m:.9g}" diaginertia="{Ixx:.9g} {Iyy:.9g} {Izz:.9g}"/>')
+    w(f'      <geom type="box" size="{0.5 * h.wheelbase_m:.6g} {0.25 * h.track_m:.6g} 0.02" pos="{_v(cg)}" mass="0"'
+      ' rgba="0.2 0.35 0.2 1"/>')
+    for j, name in enumerate(("FL", "FR", "RL", "RR")):
+        p = pts[j]
+        w(f'      <body name="strut_{name}" pos="{_v([p[0], p[1], gm.tyre_radius_m])}">')
+        w(f'        <joint name="oleo_{name}" type="slide" axis="0 0 1" range="{-gm.strut_stroke_m:.6g} 0.02" '
+          f'stiffness="{gm.strut_stiffness_N_m:.9g}" springref="0" damping="{gm.strut_damping_N_s_m:.9g}"/>')
+        w('        <inertial pos="0 0 0" mass="0.5" diaginertia="1e-3 1e-3 1e-3"/>')
+        w(f'        <geom name="tyre_{name}" type="sphere" size="{gm.tyre_radius_m:.6g}" contype="1" conaffinity="1" '
+          f'condim="3" friction="0.8 0.005 0.0001" solref="{-gm.tyre_stiffness_N_m:.9g} {-gm.tyre_damping_N_s_m:.9g}" '
+          'mass="0" rgba="0.1 0.1 0.1 1"/>')
+        w(f'        <site name="tyre_site_{name}" type="sphere" size="{1.05 * gm.tyre_radius_m:.6g}"/>')
+        w('      </body>')
+    w('    </body>')
+    _ = Rz
+
+
 def build_mjcf(design: Design, body: RigidBody | None = None, legs: LegInertia | None = None,
-               options: MjcfOptions | None = None) -> str:
-    """MJCF text of the design's virtual prototype (see the module docstring)."""
+               options: MjcfOptions | None = None, gear: GearModel | None = None) -> str:
+    """MJCF text of the design's virtual prototype (see the module docstring); ``gear`` adds a helicopter."""
     o = options or MjcfOptions()
     g = design.geometry
     body = body or disc(8.9, g.platform_radius_m, o.platform_thickness_m, com_height_m=0.01)
@@ -117,7 +179,8 @@ def build_mjcf(design: Design, body: RigidBody | None = None, legs: LegInertia |
     w(f'<mujoco model={quoteattr("helideck-" + design.name)}>')
     w('  <compiler angle="radian" autolimits="true"/>')
     w(f'  <option timestep="{o.timestep_s:.9g}" gravity="0 0 {-o.gravity_m_s2:.9g}" integrator="{o.integrator}">')
-    w('    <flag contact="disable"/>')
+    if gear is None:
+        w('    <flag contact="disable"/>')
     w('  </option>')
     w('  <default>')
     w('    <geom contype="0" conaffinity="0" group="1" rgba="0.6 0.6 0.65 1"/>')
@@ -161,12 +224,15 @@ def build_mjcf(design: Design, body: RigidBody | None = None, legs: LegInertia |
     w('      <freejoint name="platform_free"/>')
     w(f'      <inertial pos="{_v(body.c)}" mass="{body.mass_kg:.9g}" '
       f'fullinertia="{I[0, 0]:.9g} {I[1, 1]:.9g} {I[2, 2]:.9g} {I[0, 1]:.9g} {I[0, 2]:.9g} {I[1, 2]:.9g}"/>')
+    deck_contact = ' contype="1" conaffinity="1"' if gear is not None else ""
     w(f'      <geom name="deck" type="cylinder" size="{g.deck_radius_m:.6g} {0.5 * o.platform_thickness_m:.6g}" '
-      f'pos="0 0 {0.5 * o.platform_thickness_m:.6g}" mass="0" rgba="0.75 0.55 0.3 1"/>')
+      f'pos="0 0 {0.5 * o.platform_thickness_m:.6g}" mass="0" rgba="0.75 0.55 0.3 1"{deck_contact}/>')
     for i in range(3):
         w(f'      <site name="platform_b{i + 1}" pos="{_v(g.b_P[i])}"/>')
     w('      <site name="imu" pos="0 0 0"/>')
     w('    </body>')
+    if gear is not None:
+        _gear_xml(gear, P0[2] + o.platform_thickness_m, P0, w)
     w('  </worldbody>')
     w('  <equality>')
     for i in range(3):
@@ -193,6 +259,9 @@ def build_mjcf(design: Design, body: RigidBody | None = None, legs: LegInertia |
     w('    <accelerometer name="imu_acc" site="imu"/>')
     w('    <gyro name="imu_gyro" site="imu"/>')
     w('    <framequat name="imu_quat" objtype="site" objname="imu"/>')
+    if gear is not None:
+        for name in ("FL", "FR", "RL", "RR"):
+            w(f'    <touch name="tyre_load_{name}" site="tyre_site_{name}"/>')
     w('  </sensor>')
     w('</mujoco>')
     return "\n".join(out) + "\n"

@@ -64,12 +64,13 @@ def _make_kernel():
     @njit(nogil=True, error_model="numpy")
     def kernel(m_addr, d_addr, qpos, qvel, ctrl, site_xpos, sl, sv, pf, tips, plat, l_home,
                ctrl_kind, cp, cs, act_kind, ap, acs, ident_on, ip, ist, ref, noise, t0, dt, n, gap_max,
-               out_L, out_ld, out_pose, out_Fc, out_Fa, out_m, out_flags, gap_info):
+               out_L, out_ld, out_pose, out_Fc, out_Fa, out_m, out_flags, gap_info, sensordata, extra_idx, out_extra):
         Lm = np.empty(3)
         rp = np.empty(3)
         rv = np.empty(3)
         ra = np.empty(3)
         mh = np.zeros(3)
+        me = np.zeros(3)
         Fc = np.empty(3)
         Fa = np.zeros(3)
         L = np.empty(3)
@@ -80,7 +81,7 @@ def _make_kernel():
                 L[i] = l_home[i] + qpos[sl[i]]
                 ld[i] = qvel[sv[i]]
             flags = control_tick(ctrl_kind, cp, cs, act_kind, ap, acs, ident_on, ip, ist, t, k, L, ld, noise, ref,
-                                 dt, Lm, rp, rv, ra, mh, Fc, Fa)
+                                 dt, Lm, rp, rv, ra, mh, me, Fc, Fa)
             # platform pose from the free joint (w, x, y, z) -> R -> (alpha, beta, gamma) of Rx Ry Rz
             p0 = pf[0]
             w = qpos[p0 + 3]
@@ -103,9 +104,11 @@ def _make_kernel():
                 out_ld[k, i] = ld[i]
                 out_Fc[k, i] = Fc[i]
                 out_Fa[k, i] = Fa[i]
-                out_m[k, i] = mh[i]
+                out_m[k, i] = me[i]
                 ctrl[i] = Fa[i]
             out_flags[k] = flags
+            for j in range(extra_idx.shape[0]):
+                out_extra[k, j] = sensordata[extra_idx[j]]
             step(m_addr, d_addr)
             if k % 50 == 0:
                 for i in range(3):

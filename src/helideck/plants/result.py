@@ -39,6 +39,7 @@ class SimResult:
     inputs: dict[str, Any] = field(default_factory=dict)
     metrics: dict[str, Any] = field(default_factory=dict)
     completed: bool = True
+    extra: dict[str, Any] = field(default_factory=dict)  # plant-specific series, e.g. tyre loads [N]
 
     units = UNITS
 

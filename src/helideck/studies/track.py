@@ -71,6 +71,7 @@ class TrackSpec:
     com_height_m: float = 0.01
     thickness_m: float = 0.02
     leg_inertia: LegInertia | None = None  # rigid: massless by default; mujoco: plants.mjcf.DEFAULT_LEGS
+    gear: object | None = None  # plants.mjcf.GearModel: a helicopter landing on the deck (mujoco plant only)
     integrator: str = "rk4"  # or "semi-implicit-euler" (first order, one model evaluation per step)
 
     def __post_init__(self) -> None:
@@ -254,10 +255,16 @@ def _run_mujoco(design, spec, kin, body, legs, ref, noise, ctrl, ap_rec, ap, acs
     from helideck.plants.mujoco_plant import ConstraintViolationError, mujoco_indices, simulate_mujoco
 
     if spec.mass_step is not None:
-        raise ParameterError("mass_step", spec.mass_step, "None on the mujoco plant (not supported yet)")
+        raise ParameterError("mass_step", spec.mass_step, "None on the mujoco plant (land a helicopter with gear=)")
     opts = MjcfOptions(timestep_s=spec.dt_s, gravity_m_s2=spec.gravity_m_s2, slide_damping_N_s_m=spec.damping_N_s_m)
-    m = mujoco.MjModel.from_xml_string(build_mjcf(design, body=body, legs=legs, options=opts))
+    m = mujoco.MjModel.from_xml_string(build_mjcf(design, body=body, legs=legs, options=opts, gear=spec.gear))
     d = mujoco.MjData(m)
+    extra_names = []
+    if spec.gear is not None:
+        d.qvel[m.jnt_dofadr[m.joint("heli_free").id] + 2] = -spec.gear.sink_rate_m_s
+        extra_names = [f"tyre_load_{n}" for n in ("FL", "FR", "RL", "RR")]
+    extra_idx = np.array([m.sensor_adr[m.sensor(nm).id] for nm in extra_names], np.int64)
+    out_extra = np.zeros((n, max(1, extra_idx.size)))
     mujoco.mj_forward(m, d)
     idx = mujoco_indices(m)
     lh = home_leg_lengths(design)
@@ -266,7 +273,7 @@ def _run_mujoco(design, spec, kin, body, legs, ref, noise, ctrl, ap_rec, ap, acs
                            idx["slide_v"], idx["platform_q"], idx["tips"], idx["plat"], lh,
                            ctrl.kind, ctrl._p, ctrl._s, ap_rec.kind, ap, acs, spec.identify, ip, ist, ref, noise, 0.0,
                            spec.dt_s, n, 1e-3, out["L"], out["ld"], out["pose"], out["Fc"], out["Fa"], out["m"],
-                           flags, gap_info)
+                           flags, gap_info, d.sensordata, extra_idx, out_extra)
     if gap_info[0] >= 0:
         raise ConstraintViolationError(
             f"spherical joint {int(gap_info[0]) + 1}: loop-closure gap {1000 * gap_info[1]:.3g} mm exceeds 1 mm at "
@@ -281,6 +288,8 @@ def _run_mujoco(design, spec, kin, body, legs, ref, noise, ctrl, ap_rec, ap, acs
                 "true_mass_kg": true_share.tolist(), "controller_gains": ctrl._gains().tolist(),
                 "actuator": ap_rec.name, "mujoco": mujoco.__version__, "max_loop_gap_m": float(gap_info[1])},
     )
+    if extra_names:
+        res.extra["tyre_load_N"] = out_extra[sl, :4].copy()
     res.metrics = _metrics(res, spec, target.pose, true_share)
     res.metrics["max_loop_gap_m"] = float(gap_info[1])
     return res
