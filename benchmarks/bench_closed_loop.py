@@ -23,6 +23,8 @@ import time
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
+
+from _machine import cpu_name, pin_one_core  # noqa: E402
 from scipy.integrate import solve_ivp  # noqa: E402
 
 import helideck.studies.track as T  # noqa: E402
@@ -34,11 +36,6 @@ from helideck.kinematics import ExactKinematics  # noqa: E402
 from helideck.params import load_preset  # noqa: E402
 
 
-def cpu() -> str:
-    try:
-        return next(l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name"))
-    except (OSError, StopIteration):
-        return platform.processor() or "unknown"
 
 
 def ours(design, plant: str, integrator: str, duration: float) -> float:
@@ -112,14 +109,11 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     a = ap.parse_args()
-    try:
-        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
-    except (AttributeError, OSError):
-        pass
+    pin_one_core()
     design = load_preset("prototype")
     dur = 2.0 if a.quick else 8.0
     n_py = 200 if a.quick else 1000
-    res = {"machine": {"cpu": cpu(), "platform": platform.platform(), "python": sys.version.split()[0]}}
+    res = {"machine": {"cpu": cpu_name(), "platform": platform.platform(), "python": sys.version.split()[0]}}
     for plant, target in (("reduced", 5000), ("rigid", 1000)):
         rk4 = ours(design, plant, "rk4", dur)
         sie = ours(design, plant, "semi-implicit-euler", dur)

@@ -20,6 +20,8 @@ import time
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
+
+from _machine import cpu_name, pin_one_core  # noqa: E402
 from scipy.optimize import fsolve  # noqa: E402
 
 from helideck.kinematics import ExactKinematics  # noqa: E402
@@ -27,14 +29,6 @@ from helideck.kinematics import _kernels as K  # noqa: E402
 from helideck.params import load_preset  # noqa: E402
 
 
-def cpu_name() -> str:
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def best(fn, repeats: int) -> float:
@@ -50,10 +44,7 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="smaller sizes (CI smoke run)")
     args = ap.parse_args()
-    try:
-        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
-    except (AttributeError, OSError):
-        pass
+    pin_one_core()
     n_fk = 100_000 if args.quick else 1_000_000
     n_ik = 1_000_000 if args.quick else 10_000_000
     n_scipy = 300 if args.quick else 2000

@@ -12,12 +12,12 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import platform
 import sys
 import time
 
 import mujoco
+from _machine import cpu_name, pin_one_core
 from numba import njit
 
 import helideck.plants.mujoco_plant as MP
@@ -30,10 +30,7 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     a = ap.parse_args()
-    try:
-        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
-    except (AttributeError, OSError):
-        pass
+    pin_one_core()
     d = load_preset("prototype")
     n = 2000 if a.quick else 20000
     m = mujoco.MjModel.from_xml_string(build_mjcf(d, options=MjcfOptions()))
@@ -80,7 +77,7 @@ def main() -> int:
     print(f"raw mj_step in compiled loop : {raw_nb * 1e6:7.2f} us/step = {1e-3 / raw_nb:6.0f}x")
     print(f"closed loop (PID in the loop): {closed * 1e6:7.2f} us/step = {1e-3 / closed:6.0f}x real time   "
           f"(target >= 100x); ratio to raw Python mj_step {raw_py / closed:.2f}, to raw compiled {raw_nb / closed:.2f}")
-    print(f"machine: {platform.processor() or platform.machine()} | {platform.platform()} | mujoco {mujoco.__version__}")
+    print(f"machine: {cpu_name()} | {platform.platform()} | mujoco {mujoco.__version__}")
     return 0
 
 

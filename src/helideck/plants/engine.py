@@ -211,8 +211,26 @@ def simulate_kernel(measure, first, deriv, pp, G, g_B, x0,
         if not measure(pp, G, g_B, x, wk, L, ld, pose, phi, qs, qds):
             x_final[:] = x
             return k
-        flags = control_tick(ctrl_kind, cp, cs, act_kind, ap, acs, ident_on, ip, ist, t, k, L, ld, noise, ref, dt,
-                             Lm, rp, rv, ra, mh, me, Fc, Fa)
+        # Same steps as control_tick, written out: calling it here (even inlined) cost ~1.8x per step
+        # in this loop (measured: 263 vs 460 ns, RK4, reduced plant); the MuJoCo loop, dominated by
+        # mj_step, uses control_tick.
+        for i in range(3):
+            Lm[i] = L[i] + noise[k, i]
+        if ident_on:
+            for i in range(3):
+                me[i] = ident_step(ip[i], ist[i], t, Lm[i], Fa[i])
+                mh[i] = me[i] if ist[i, S_EVER_VALID] > 0.5 else 0.0
+        for i in range(3):
+            rp[i] = ref[k, 0, i]
+            rv[i] = ref[k, 1, i]
+            ra[i] = ref[k, 2, i]
+        flags = ctrl_step(ctrl_kind, cp, cs, Lm, ld, rp, rv, ra, mh, dt, Fc)
+        if act_kind == IDEAL:
+            for i in range(3):
+                Fa[i] = Fc[i]
+        else:
+            for i in range(3):
+                Fa[i] = actuator_step(act_kind, ap, acs[i], Fc[i], L[i], ld[i], dt)
         # record the state at t with the commands applied over [t, t + dt)
         for i in range(6):
             out_x[k, i] = x[i]
