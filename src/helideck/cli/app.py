@@ -680,3 +680,6 @@ from helideck.cli import simulate_cmd as _simulate_cmd  # noqa: E402,F401
 from helideck.cli import operability_cmd as _operability_cmd  # noqa: E402,F401
 from helideck.cli import optimise_cmd as _optimise_cmd  # noqa: E402,F401
 from helideck.cli import runtime_cmds as _runtime_cmds  # noqa: E402,F401
+from helideck.cli import log_cmds as _log_cmds  # noqa: E402,F401
+from helideck.cli import serial_cmds as _serial_cmds  # noqa: E402,F401
+from helideck.cli import characterise_cmd as _characterise_cmd  # noqa: E402,F401
