@@ -44,6 +44,7 @@ def sim_mru(
     silent: Annotated[Optional[str], typer.Option("--silent", help="Windows T0:T1[,...] [s] without output.")] = None,
     frozen: Annotated[Optional[str], typer.Option("--frozen", help="Windows where the output repeats.")] = None,
     invalid: Annotated[Optional[str], typer.Option("--invalid", help="Windows with an invalid status.")] = None,
+    scenario: Annotated[Optional[str], typer.Option("--scenario", help="Stream this scenario's MRU (as helideck simulate sees it) instead of --hs/--tp/...")] = None,
     as_json: JsonOpt = False,
 ) -> None:
     """Stream a sea state's deck motion as a simulated MRU over UDP (TSS1 or EM3000), with faults."""
@@ -58,11 +59,23 @@ def sim_mru(
             raise ParameterError(name, v, f"within [{lo:g}, {hi:g}]")
     plan = FaultPlan(drop=drop, duplicate=duplicate, reorder=reorder, silent=_window(silent, "--silent"),
                      frozen=_window(frozen, "--frozen"), invalid=_window(invalid, "--invalid"), seed=seed)
-    samples = sim_mru_samples(hs, tp, heading, speed, duration, rate_hz=rate, seed=seed)
+    if scenario is not None:
+        from helideck.io.runtime import _scenario, scenario_mru_samples
+
+        samples, _ = scenario_mru_samples(_scenario(scenario), duration)
+        rate = _scenario(scenario).mru.rate_hz
+    else:
+        samples = sim_mru_samples(hs, tp, heading, speed, duration, rate_hz=rate, seed=seed)
     schedule = encode_stream(samples, fmt, plan)
+    import sys
+    import time
+
+    t0 = time.monotonic()
+    sys.stderr.write(f"sim-mru t0_mono={t0:.6f}\n")
+    sys.stderr.flush()
     n = stream_udp(schedule, host, port)
     summary = {"sent": n, "samples": len(samples), "format": fmt, "rate_hz": rate, "duration_s": duration,
-               "target": f"{host}:{port}"}
+               "target": f"{host}:{port}", "t0_mono": t0, "scenario": scenario}
     if as_json:
         _emit(summary)
         return
@@ -76,8 +89,12 @@ def sim_drives(
     v_max: Annotated[float, typer.Option("--v-max", help="Axis speed limit [m/s].")] = 0.05,
     a_max: Annotated[float, typer.Option("--a-max", help="Axis acceleration limit [m/s^2].")] = 0.5,
     initial: Annotated[float, typer.Option("--initial", help="Initial leg length of every axis [m].")] = 0.6131,
+    scenario: Annotated[Optional[str], typer.Option("--scenario", help="Drives on the project's models of this scenario's design (actuators, platform, position loop).")] = None,
 ) -> None:
-    """Three simulated drives on Modbus TCP (unit ids 1-3; register map in helideck.io.drives)."""
+    """Three simulated drives on Modbus TCP (unit ids 1-3; register map in helideck.io.drives).
+
+    With --scenario the axes are the scenario's actuator and platform models under a position loop
+    (helideck.studies.servo_plant); otherwise rate-limited servos (--v-max, --a-max, --initial)."""
     import time
 
     from helideck.io.drives import SimDrives
@@ -87,6 +104,41 @@ def sim_drives(
     for name, v in (("--duration", duration), ("--v-max", v_max), ("--a-max", a_max), ("--initial", initial)):
         if not (math.isfinite(v) and v > 0):
             raise ParameterError(name, v, "> 0")
-    with SimDrives(port=port, initial_m=(initial,) * 3, v_max=v_max, a_max=a_max):
+    plant = None
+    if scenario is not None:
+        from helideck.io.runtime import _scenario
+        from helideck.studies.servo_plant import servo_plant_for
+
+        plant = servo_plant_for(_scenario(scenario))
+        plant.advance(plant.home_lengths, 1)  # compile the engine before serving
+    with SimDrives(port=port, initial_m=(initial,) * 3, v_max=v_max, a_max=a_max, plant=plant):
         typer.echo(f"sim-drives listening on 127.0.0.1:{port}", err=True)
         time.sleep(duration)
+
+
+@app.command("run")
+def run_cmd(
+    config: Annotated[str, typer.Option("--config", help="Runtime configuration (TOML; see docs/runtime.md).")],
+    duration: Annotated[Optional[float], typer.Option("--duration", help="Override runtime.duration_s [s].")] = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """The real-time control loop: MRU in, drives out, the safety supervisor, crash-safe recording."""
+    import signal
+
+    from helideck.io.runtime import Runtime, load_runtime_config
+
+    cfg = load_runtime_config(config)  # validated before anything opens or moves
+    if duration is not None and not (math.isfinite(duration) and duration >= 0):
+        raise ParameterError("--duration", duration, ">= 0 s")
+    rt = Runtime(cfg)
+    signal.signal(signal.SIGTERM, lambda *a: rt.request_exit())
+    signal.signal(signal.SIGINT, lambda *a: rt.request_exit())
+    summary = rt.run(duration)
+    if as_json:
+        _emit(summary)
+        return
+    pm, wm = summary["period_ms"], summary["work_ms"]
+    _print_kv("helideck run", [("ticks", str(summary["ticks"])), ("final state", summary["state"]),
+                               ("period p50/p99/max", f"{pm['p50']:.3f} / {pm['p99']:.3f} / {pm['max']:.3f} ms"),
+                               ("work p50/p99/max", f"{wm['p50']:.3f} / {wm['p99']:.3f} / {wm['max']:.3f} ms"),
+                               ("overruns", str(summary["overruns"])), ("telemetry", str(summary["telemetry"]))])

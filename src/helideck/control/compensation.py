@@ -53,7 +53,7 @@ from helideck.kinematics.rotations import matrix_to_rpy, rpy_to_matrix
 
 __all__ = ["CompensationSpec", "CompensationReference", "compensation_reference", "level_pose",
            "FLAG_WARN", "FLAG_HEAVE_LIMITED", "FLAG_ATTITUDE_LIMITED", "FLAG_STALE",
-           "FLAG_SPEED_LIMITED"]
+           "FLAG_SPEED_LIMITED", "OnlineCompensator", "tracker_gains"]
 
 #: Per-step flags of :class:`CompensationReference` (bit mask).
 FLAG_WARN = 1  #: a leg is inside the pre-warning band
@@ -213,6 +213,20 @@ def _track_kernel(y, F, K, out):  # pragma: no cover - numba
         out[k, 2] = x2
 
 
+def tracker_gains(T: float, sigma_meas: float, jerk_std: float) -> tuple[np.ndarray, np.ndarray]:
+    """Transition ``F`` (3, 3) and steady-state Kalman gain ``K`` (3,) of :func:`track` for sample period ``T``."""
+    from scipy.linalg import solve_discrete_are
+
+    F = np.array([[1.0, T, 0.5 * T * T], [0.0, 1.0, T], [0.0, 0.0, 1.0]])
+    G = np.array([[T ** 3 / 6.0], [0.5 * T * T], [T]])
+    Q = (jerk_std ** 2) * (G @ G.T) + 1e-30 * np.eye(3)
+    H = np.array([[1.0, 0.0, 0.0]])
+    R = np.array([[max(sigma_meas, 1e-12) ** 2]])
+    P = solve_discrete_are(F.T, H.T, Q, R)  # a priori covariance
+    K = (P @ H.T / (H @ P @ H.T + R)).ravel()
+    return F, K
+
+
 def track(t: np.ndarray, y: np.ndarray, sigma_meas: float, jerk_std: float) -> np.ndarray:
     """Position, rate and acceleration (M, 3) of a sampled channel by a steady-state Kalman filter.
 
@@ -222,16 +236,8 @@ def track(t: np.ndarray, y: np.ndarray, sigma_meas: float, jerk_std: float) -> n
     numba) because the filter must run causally sample by sample as it will in the runtime, and
     scipy.signal offers no steady-state kinematic tracker.
     """
-    from scipy.linalg import solve_discrete_are
-
     T = float(np.median(np.diff(t)))
-    F = np.array([[1.0, T, 0.5 * T * T], [0.0, 1.0, T], [0.0, 0.0, 1.0]])
-    G = np.array([[T ** 3 / 6.0], [0.5 * T * T], [T]])
-    Q = (jerk_std ** 2) * (G @ G.T) + 1e-30 * np.eye(3)
-    H = np.array([[1.0, 0.0, 0.0]])
-    R = np.array([[max(sigma_meas, 1e-12) ** 2]])
-    P = solve_discrete_are(F.T, H.T, Q, R)  # a priori covariance
-    K = (P @ H.T / (H @ P @ H.T + R)).ravel()
+    F, K = tracker_gains(T, sigma_meas, jerk_std)
     out = np.empty((y.size, 3))
     _track_kernel(np.ascontiguousarray(y, float), F, K, out)
     return out
@@ -389,7 +395,7 @@ def _speed_limited_heave(kin, predict, c_des, tn, z_home, h, v_max):
 # ------------------------------------------------------------------ the reference
 def compensation_reference(
     kin: ExactKinematics, t: np.ndarray, mru_t: np.ndarray, mru: np.ndarray, mru_valid: np.ndarray,
-    spec: CompensationSpec = CompensationSpec(),
+    spec: CompensationSpec = CompensationSpec(), *, jerk_std: tuple | None = None,
 ) -> CompensationReference:
     """Leg references that level the top and wash out heave, from MRU samples.
 
@@ -401,6 +407,9 @@ def compensation_reference(
     mru : (M, 4) measured deck roll, pitch [rad], heave [m], yaw [rad] (project convention); NaN where invalid
     mru_valid : (M,) bool, the samples that may drive the controller
     spec : CompensationSpec
+    jerk_std : (4,) optional
+        The trackers' jerk levels (roll, pitch, yaw, heave); default ``tracker_omega^3 std(channel)``
+        over the whole record (the runtime's :class:`OnlineCompensator` estimates them causally).
     """
     t = np.ascontiguousarray(t, float)
     mru_t = np.ascontiguousarray(mru_t, float)
@@ -442,7 +451,8 @@ def compensation_reference(
         sig = (spec.angle_noise_rad, spec.angle_noise_rad, spec.angle_noise_rad, spec.heave_noise_m)
         slope = np.empty_like(chans)
         for c in range(4):
-            jerk = spec.tracker_omega_rad_s ** 3 * max(float(np.std(chans[:, c])), 1e-9)
+            jerk = (spec.tracker_omega_rad_s ** 3 * max(float(np.std(chans[:, c])), 1e-9) if jerk_std is None
+                    else float(jerk_std[c]))
             tr = track(th, chans[:, c], sig[c], jerk)
             chans[:, c], slope[:, c], curv[:, c] = tr[:, 0], tr[:, 1], tr[:, 2]
     else:
@@ -524,3 +534,233 @@ def compensation_reference(
     ref = np.ascontiguousarray(np.stack([Lm, v, a], axis=1))
     return CompensationReference(ref=ref, q_B=q_mid, deck_rpy=deck_mid, heave_cmd_m=heave_cmd, flags=flags,
                                  soft_limits_m=soft, warn_limits_m=warn)
+
+
+# ------------------------------------------------------------------ the same pipeline, causal, one sample at a time
+class OnlineCompensator:
+    """:func:`compensation_reference` for the runtime: the same pipeline, fed one MRU sample at a time.
+
+    :meth:`update` takes every classified MRU sample as it arrives (an invalid one is replaced by the
+    last valid one and held flat, as the batch pipeline does); :meth:`node` evaluates the prediction,
+    washout, levelling, speed limit and soft limits at a time ``t`` (the runtime calls it once per MRU
+    sample, the batch pipeline's nodes); :meth:`reference` gives the control-rate legs by extrapolating
+    the last node along its rates (causal, where the batch pipeline interpolates between nodes with a
+    cubic Hermite).
+
+    Differences from the batch pipeline, all from causality: the trackers' jerk levels are estimated
+    from the channels' running spread (exponentially weighted over ``spread_tau_s``, the gains refreshed
+    every ``gain_every`` samples) unless ``jerk_std`` fixes them; between nodes the reference is
+    extrapolated, not interpolated. With ``jerk_std`` fixed, the node values equal the batch pipeline's
+    at the same times to round-off (``tests/test_online_compensation.py``).
+
+    Parameters
+    ----------
+    kin : ExactKinematics of the design
+    spec : CompensationSpec
+    mru_rate_hz : float
+        The MRU's nominal rate (the filters and trackers are discretised at it).
+    jerk_std : (4,) optional
+        Fixed jerk levels (roll, pitch, yaw, heave); default: estimated online.
+    """
+
+    def __init__(self, kin: ExactKinematics, spec: CompensationSpec, mru_rate_hz: float, *,
+                 jerk_std: tuple | None = None, spread_tau_s: float = 60.0, gain_every: int = 50) -> None:
+        from scipy.signal import bilinear, butter
+
+        self.kin, self.spec = kin, spec
+        self.fs = check_positive("mru_rate_hz", mru_rate_hz)
+        T = 1.0 / self.fs
+        self.T = T
+        self._lp = None
+        if 0.0 < spec.heave_lowpass_hz < 0.5 * self.fs:
+            self._lp = butter(2, spec.heave_lowpass_hz, btype="low", fs=self.fs)
+            self.heave_delay = math.sqrt(2.0) / (2.0 * math.pi * spec.heave_lowpass_hz)
+        else:
+            self.heave_delay = 0.0
+        wp = 2.0 / T * math.tan(spec.washout_omega_rad_s * T / 2.0)
+        self._wo = bilinear([1.0, 0.0, 0.0], [1.0, 2.0 * spec.washout_zeta * wp, wp * wp], fs=self.fs)
+        self._sig = np.array([spec.angle_noise_rad, spec.angle_noise_rad, spec.angle_noise_rad, spec.heave_noise_m])
+        self._jerk_fixed = None if jerk_std is None else np.asarray(jerk_std, float)
+        if self._jerk_fixed is not None and (self._jerk_fixed.shape != (4,) or not np.all(self._jerk_fixed > 0)):
+            raise ParameterError("jerk_std", jerk_std, "4 positive values (roll, pitch, yaw, heave)")
+        self._alpha = 1.0 - math.exp(-T / check_positive("spread_tau_s", spread_tau_s))
+        if self._jerk_fixed is None:
+            self._lam_grid = np.log(np.logspace(-12, 6, 37))
+            Ks = [tracker_gains(T, 1.0, float(lam) / T ** 3)[1] for lam in np.exp(self._lam_grid)]
+            self._logK = np.log(np.array([[k[0], k[1] * T, k[2] * T * T] for k in Ks]))
+            self._F_unit = tracker_gains(T, 1.0, 1.0)[0]
+        self._gain_every = int(gain_every)
+        lim = kin.design.limits
+        self.z_home = float(kin.home().pose[2])
+        self.soft = (lim.leg_min_m + spec.soft_margin_m, lim.leg_max_m - spec.soft_margin_m)
+        self.warn = (self.soft[0] + spec.warn_margin_m, self.soft[1] - spec.warn_margin_m)
+        if not (self.soft[0] < self.soft[1] and self.warn[0] < self.warn[1]):
+            raise ParameterError("soft_margin_m + warn_margin_m", spec.soft_margin_m + spec.warn_margin_m,
+                                 f"< half the stroke ({0.5 * (lim.leg_max_m - lim.leg_min_m):.4g} m)")
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every sample (the filters restart on the next valid one)."""
+        self.n = 0
+        self._raw = None  # last valid raw (roll, pitch, heave, yaw)
+        self._t = -math.inf  # time of the sample in force (the last one fed, valid or held)
+        self._held = True
+        self._x = np.zeros((4, 3))  # tracker states per channel (value, rate, acceleration)
+        self._F = self._K = None
+        self._mean = np.zeros(4)
+        self._var = np.zeros(4)
+        self._lp_zi = None
+        self._wo_zi = None
+        self._h0 = 0.0
+        self._yaw_prev = 0.0
+        self._yaw_off = 0.0
+        self._c_prev: tuple[float, float] | None = None
+        self.last_node: tuple | None = None
+
+    # -------------------------------------------------------------------------------- samples
+    def _gains(self) -> list:
+        if self._jerk_fixed is not None:
+            return [tracker_gains(self.T, float(self._sig[c]), float(self._jerk_fixed[c])) for c in range(4)]
+        # a channel's spread at the tracker's reference frequency (the batch pipeline uses the whole
+        # record's std), from the running variance
+        sd = np.maximum(np.sqrt(np.maximum(self._var, 0.0)), 1e-9)
+        jerk = self.spec.tracker_omega_rad_s ** 3 * sd
+        # the steady-state gain depends on lambda = jerk T^3 / sigma only (K0, K1 T, K2 T^2): interpolated
+        # in log-log from a table solved once (a Riccati solve per channel every second took ~30 ms of the
+        # control loop's time on a busy 2-core machine)
+        lam = np.log(np.clip(jerk * self.T ** 3 / self._sig, 1e-12, 1e6))
+        F = self._F_unit
+        out = []
+        for c in range(4):
+            kk = np.exp([np.interp(lam[c], self._lam_grid, self._logK[:, j]) for j in range(3)])
+            out.append((F, np.array([kk[0], kk[1] / self.T, kk[2] / self.T ** 2])))
+        return out
+
+    def update(self, t_s: float, roll: float, pitch: float, heave: float, yaw: float, valid: bool = True) -> None:
+        """Feed one MRU sample received at ``t_s`` (monotonic [s]); ``valid`` False: hold the last valid one."""
+        from scipy.signal import lfilter, lfilter_zi
+
+        raw = (float(roll), float(pitch), float(heave), float(yaw))
+        ok = bool(valid) and all(map(math.isfinite, raw))
+        if not ok:
+            if self._raw is None:
+                return  # nothing valid yet: nothing to hold
+            raw = self._raw
+        self._raw = raw
+        self._held = not ok
+        self._t = float(t_s)
+        h = raw[2]
+        if self._lp is not None:
+            b, a = self._lp
+            if self._lp_zi is None:
+                self._lp_zi = lfilter_zi(b, a) * h
+            y, self._lp_zi = lfilter(b, a, [h], zi=self._lp_zi)
+            h = float(y[0])
+        if self.spec.heave:
+            b, a = self._wo
+            if self._wo_zi is None:
+                self._h0 = h
+                self._wo_zi = np.zeros(max(len(a), len(b)) - 1)
+            y, self._wo_zi = lfilter(b, a, [h - self._h0], zi=self._wo_zi)
+            hp = float(y[0])
+        else:
+            hp = 0.0
+        yaw = raw[3]
+        if self.n > 0:  # unwrap
+            d = yaw + self._yaw_off - self._yaw_prev
+            self._yaw_off -= 2.0 * math.pi * round(d / (2.0 * math.pi))
+        yaw = yaw + self._yaw_off
+        self._yaw_prev = yaw
+        ch = np.array([raw[0], raw[1], yaw, hp])
+        # running spread (Welford-style exponential moving mean and variance)
+        if self.n == 0:
+            self._mean[:] = ch
+        else:
+            d = ch - self._mean
+            self._mean += self._alpha * d
+            self._var = (1.0 - self._alpha) * (self._var + self._alpha * d * d)
+        if not self.spec.tracker:
+            self._x[:, 0], self._x[:, 1], self._x[:, 2] = ch, 0.0, 0.0
+        else:
+            if self._F is None or (self._jerk_fixed is None and self.n % self._gain_every == 0):
+                self._F = self._gains()
+            if self.n == 0:
+                self._x[:, 0], self._x[:, 1], self._x[:, 2] = ch, 0.0, 0.0
+            else:
+                for c in range(4):  # 4 channels x 3 states: the steady-state filter of _track_kernel
+                    F, K = self._F[c]
+                    x = self._x[c]
+                    p = F[0, 0] * x[0] + F[0, 1] * x[1] + F[0, 2] * x[2]
+                    v = F[1, 1] * x[1] + F[1, 2] * x[2]
+                    e = ch[c] - p
+                    x[0], x[1], x[2] = p + K[0] * e, v + K[1] * e, x[2] + K[2] * e
+        self.n += 1
+
+    @property
+    def has_sample(self) -> bool:
+        return self._raw is not None
+
+    def _predict(self, t: float, off: float) -> np.ndarray:
+        age = t - self._t
+        stale = age > self.spec.stale_s + self.spec.latency_s
+        x = self._x
+        if stale:
+            return x[:, 0].copy(), True
+        tau = age + off + self.spec.latency_s + self.spec.lead_s
+        tau4 = np.array([tau, tau, tau, tau + self.heave_delay])
+        slope = np.zeros(4) if self._held else x[:, 1]
+        curv = np.zeros(4) if self._held or not self.spec.tracker else x[:, 2]
+        return x[:, 0] + slope * tau4 + 0.5 * curv * tau4 * tau4, False
+
+    # -------------------------------------------------------------------------------- nodes
+    def node(self, t: float) -> tuple[np.ndarray, np.ndarray, int]:
+        """Leg lengths (3,), rates (3,) and flags at time ``t`` from the samples fed so far (requires one)."""
+        if self._raw is None:
+            raise ParameterError("MRU samples", 0, "at least one valid sample before a node")
+        spec, kin, h = self.spec, self.kin, 1e-3
+        flags = 0
+        xs, stale = zip(*(self._predict(t, o) for o in (-h, 0.0, h)))
+        if stale[1]:
+            flags |= FLAG_STALE
+        x0 = xs[1]
+        c_des = spec.heave_gain * x0[3]
+        c_rate = 0.0
+        if spec.leg_speed_max_m_s is not None and spec.heave and spec.heave_gain > 0 and self._c_prev is not None \
+                and t > self._c_prev[0]:
+            # the batch limiter on two nodes: the previous command and this one (only the second row's
+            # bounds are used, so both rows can carry this node's prediction)
+            X = {o: np.vstack([x, x]) for o, x in zip((-h, 0.0, h), xs)}
+            c2, _, lim = _speed_limited_heave(kin, lambda off: X[off], np.array([self._c_prev[1], c_des]),
+                                              np.array([self._c_prev[0], t]), self.z_home, h, spec.leg_speed_max_m_s)
+            c_cmd, c_rate = float(c2[1]), float((c2[1] - c2[0]) / (t - self._c_prev[0]))
+            if lim[1]:
+                flags |= FLAG_SPEED_LIMITED
+        else:
+            c_cmd = c_des
+            if self._c_prev is not None and t > self._c_prev[0]:
+                c_rate = (c_des - self._c_prev[1]) / (t - self._c_prev[0])
+        self._c_prev = (t, c_cmd)
+        # the three prediction offsets as three rows of one vectorised call (row-independent functions)
+        X = np.vstack(xs)
+        dz = self.z_home - (c_cmd + c_rate * np.array([-h, 0.0, h]))
+        q, L = level_pose(kin, X[:, :3], dz)
+        if not np.all(np.isfinite(L)):
+            raise ParameterError("deck motion", f"t = {t:.4g} s", "a pose with an exact IK",
+                                 "the compensation needs a pose the mechanism cannot assemble")
+        q, L3, fl = _limit(kin, q, self.soft[0], self.soft[1], spec.knee_m)
+        flags |= int(fl[1])
+        q0 = q[1]
+        v = (L3[2] - L3[0]) / (2.0 * h)
+        if np.any((L3[1] < self.warn[0]) | (L3[1] > self.warn[1])):
+            flags |= FLAG_WARN
+        self.last_node = (float(t), L3[1].copy(), v, flags, q0, x0[:3].copy())
+        return L3[1].copy(), v, flags
+
+    def reference(self, t: float, horizon_s: float | None = None) -> tuple[np.ndarray, np.ndarray, int]:
+        """The control-rate reference at ``t``: the last node extrapolated along its rates (at most
+        ``horizon_s``, default two MRU periods, past the node: then it holds)."""
+        if self.last_node is None:
+            raise ParameterError("nodes", 0, "a node before a reference")
+        tn, L, v, flags, _, _ = self.last_node
+        dt = min(max(t - tn, 0.0), 2.0 * self.T if horizon_s is None else horizon_s)
+        return L + v * dt, v.copy(), flags

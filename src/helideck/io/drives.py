@@ -27,7 +27,14 @@ Input registers (read by the controller):
 1-2  ``POSITION_UM``        actual position [um], int32
 3-4  ``VELOCITY_UM_S``      actual velocity [um/s], int32
 5    ``FAULT_CODE``         :data:`FAULT_CODES`
+6-7  ``FORCE_DN``           actual rod force [0.1 N], int32 (0 where a drive does not measure it)
 ==== ====================== ==========================================================================
+
+Holding registers 16-23 mirror input registers 0-7 (read-only in effect: the drive overwrites them
+every cycle), so that one *Read/Write Multiple Registers* transaction (function code 23) per drive
+writes the set-point, watchdog and heartbeat and reads the status back: :meth:`DriveBus.cycle`, the
+runtime's cyclic exchange (3 transactions per tick instead of 6; a loopback transaction costs
+0.3-1 ms on a busy 2-core machine).
 
 On a watchdog expiry or a fault the drive performs its own quick stop (decelerating at its limit) and
 stays faulted until a fault reset with the cause gone: the drive, not the controller, is the stop.
@@ -45,19 +52,25 @@ import numpy as np
 
 from helideck.errors import ParameterError, check_positive
 
-__all__ = ["HR", "IR", "STATUS", "CONTROL", "FAULT_CODES", "to_regs", "from_regs", "DriveBus", "SimDrives",
-           "DriveState"]
+__all__ = ["HR", "IR", "STATUS", "CONTROL", "FAULT_CODES", "MIRROR", "to_regs", "from_regs", "decode_status",
+           "DriveBus", "SimDrives", "DriveState"]
 
 HR = {"CONTROL": 0, "SETPOINT_UM": 1, "WATCHDOG_MS": 3, "HEARTBEAT": 4}
-IR = {"STATUS": 0, "POSITION_UM": 1, "VELOCITY_UM_S": 3, "FAULT_CODE": 5}
+IR = {"STATUS": 0, "POSITION_UM": 1, "VELOCITY_UM_S": 3, "FAULT_CODE": 5, "FORCE_DN": 6}
 CONTROL = {"ENABLE": 1, "QUICK_STOP": 2, "FAULT_RESET": 4}
 STATUS = {"ENABLED": 1, "FAULT": 2, "QUICK_STOP": 4, "WATCHDOG": 8, "TARGET": 16}
-FAULT_CODES = {0: "NONE", 1: "WATCHDOG_EXPIRED", 2: "WATCHDOG_NOT_SET", 3: "SETPOINT_OUT_OF_RANGE", 4: "INJECTED"}
-_N_HR, _N_IR = 5, 6
+FAULT_CODES = {0: "NONE", 1: "WATCHDOG_EXPIRED", 2: "WATCHDOG_NOT_SET", 3: "SETPOINT_OUT_OF_RANGE", 4: "INJECTED",
+               5: "PLANT_FAILED"}
+_N_HR, _N_IR = 5, 8
+MIRROR = 16  #: holding-register address of the status mirror
 
 
 def to_regs(value: int) -> list[int]:
-    """An int32 as two 16-bit registers, high word first (two's complement)."""
+    """An int32 as two 16-bit registers, high word first (two's complement). A non-integral, NaN or
+    infinite value is a :class:`~helideck.errors.ParameterError` (found by tests/test_fuzz_parsers.py)."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        if not (isinstance(value, (float, np.floating)) and math.isfinite(value) and float(value).is_integer()):
+            raise ParameterError("int32 value", value, "an integer within [-2^31, 2^31)")
     v = int(value)
     if not -(2 ** 31) <= v < 2 ** 31:
         raise ParameterError("int32 value", v, "within [-2^31, 2^31)")
@@ -86,6 +99,21 @@ class DriveState:
     watchdog_expired: bool
     target_reached: bool
     fault_code: str
+    force_N: float = math.nan
+
+
+def decode_status(g) -> DriveState:
+    """An axis's input registers 0-7 (or their mirror) as a :class:`DriveState`; a short block is a
+    :class:`~helideck.errors.ParameterError`."""
+    if len(g) < _N_IR:
+        raise ParameterError("input registers", len(g), f">= {_N_IR} registers")
+    st = int(g[IR["STATUS"]])
+    fc = int(g[IR["FAULT_CODE"]])
+    return DriveState(position_m=from_regs(g[1], g[2]) * 1e-6, velocity_m_s=from_regs(g[3], g[4]) * 1e-6,
+                      enabled=bool(st & STATUS["ENABLED"]), fault=bool(st & STATUS["FAULT"]),
+                      quick_stop=bool(st & STATUS["QUICK_STOP"]), watchdog_expired=bool(st & STATUS["WATCHDOG"]),
+                      target_reached=bool(st & STATUS["TARGET"]), fault_code=FAULT_CODES.get(fc, f"UNKNOWN_{fc}"),
+                      force_N=from_regs(g[6], g[7]) * 0.1)
 
 
 # ------------------------------------------------------------------------------------------ client
@@ -140,6 +168,21 @@ class DriveBus:
             ok.append(self._write(u, HR["SETPOINT_UM"], to_regs(int(round(p * 1e6))) + [self._wd.get(u, 0), self._heartbeat]))
         return ok
 
+    def cycle(self, positions_m) -> list[tuple[bool, DriveState | None]]:
+        """The cyclic exchange: per drive one FC 23 transaction writes the set-point, the watchdog and
+        the heartbeat and reads the status mirror (HR 16-23) back."""
+        self._heartbeat = (self._heartbeat + 1) & 0xFFFF
+        out = []
+        for u, p in zip(self.units, np.asarray(positions_m, float)):
+            try:
+                r = self._c.readwrite_registers(read_address=MIRROR, read_count=_N_IR, write_address=HR["SETPOINT_UM"],
+                                                values=to_regs(int(round(p * 1e6))) + [self._wd.get(u, 0), self._heartbeat],
+                                                slave=u)
+                out.append((False, None) if r.isError() else (True, decode_status(r.registers)))
+            except Exception:  # noqa: BLE001 - see _write
+                out.append((False, None))
+        return out
+
     def read(self) -> list[tuple[bool, DriveState | None]]:
         out = []
         for u in self.units:
@@ -148,14 +191,7 @@ class DriveBus:
                 if r.isError():
                     out.append((False, None))
                     continue
-                g = r.registers
-                st = g[IR["STATUS"]]
-                out.append((True, DriveState(position_m=from_regs(g[1], g[2]) * 1e-6, velocity_m_s=from_regs(g[3], g[4]) * 1e-6,
-                                             enabled=bool(st & STATUS["ENABLED"]), fault=bool(st & STATUS["FAULT"]),
-                                             quick_stop=bool(st & STATUS["QUICK_STOP"]),
-                                             watchdog_expired=bool(st & STATUS["WATCHDOG"]),
-                                             target_reached=bool(st & STATUS["TARGET"]),
-                                             fault_code=FAULT_CODES.get(g[IR["FAULT_CODE"]], f"UNKNOWN_{g[IR['FAULT_CODE']]}"))))
+                out.append((True, decode_status(r.registers)))
             except Exception:  # noqa: BLE001 - see _write
                 out.append((False, None))
         return out
@@ -174,7 +210,8 @@ class SimDrives:
     """
 
     def __init__(self, host: str = "127.0.0.1", port: int = 0, *, initial_m=(0.6131, 0.6131, 0.6131),
-                 v_max: float = 0.05, a_max: float = 0.5, lo_m: float = 0.0, hi_m: float = 10.0, dt_s: float = 0.001) -> None:
+                 v_max: float = 0.05, a_max: float = 0.5, lo_m: float = 0.0, hi_m: float = 10.0, dt_s: float = 0.001,
+                 plant=None) -> None:
         from pymodbus.datastore import ModbusSequentialDataBlock, ModbusServerContext, ModbusSlaveContext
 
         if int(port) == 0:  # pick a free port (pymodbus does not report an ephemeral one)
@@ -184,8 +221,17 @@ class SimDrives:
                 sk.bind((host, 0))
                 port = sk.getsockname()[1]
         self.host, self.port = host, int(port)
+        self.plant = plant  # a helideck.studies.servo_plant.ServoPlant: the axes follow the project's models
+        if plant is not None:
+            v_max, a_max, lo_m, hi_m = plant.v_max, plant.a_max, plant.lo, plant.hi
+            initial_m = plant.lengths
+            dt_s = max(float(dt_s), 5 * plant.dt)  # the engine runs in chunks of whole steps
+            self._n_sub = max(1, int(round(dt_s / plant.dt)))
+            dt_s = self._n_sub * plant.dt
         self.v_max, self.a_max, self.lo, self.hi, self.dt = float(v_max), float(a_max), float(lo_m), float(hi_m), float(dt_s)
         self.pos = np.array(initial_m, float)
+        self.force = np.zeros(3)
+        self.encoder_offset = np.zeros(3)
         self.vel = np.zeros(3)
         self.target = self.pos.copy()
         self.fault = np.zeros(3, int)
@@ -193,7 +239,7 @@ class SimDrives:
         self._hb = [None, None, None]
         self._hb_t = np.zeros(3)
         self._prev_ctrl = [0, 0, 0]
-        self._ctx = ModbusServerContext(slaves={u: ModbusSlaveContext(hr=ModbusSequentialDataBlock(0, [0] * (_N_HR + 1)),
+        self._ctx = ModbusServerContext(slaves={u: ModbusSlaveContext(hr=ModbusSequentialDataBlock(0, [0] * (MIRROR + _N_IR + 1)),
                                                                       ir=ModbusSequentialDataBlock(0, [0] * (_N_IR + 1)))
                                                 for u in (1, 2, 3)}, single=False)
         for i in range(3):
@@ -219,6 +265,14 @@ class SimDrives:
     def inject_fault(self, axis: int) -> None:
         self._inject[int(axis)] = True
 
+    def clear_fault_injection(self, axis: int) -> None:
+        """The injected cause goes away (a fault reset then clears the drive's fault)."""
+        self._inject[int(axis)] = False
+
+    def inject_encoder_jump(self, axis: int, jump_m: float) -> None:
+        """From now on the axis reports its position ``jump_m`` off (a slipped or glitching encoder)."""
+        self.encoder_offset[int(axis)] += float(jump_m)
+
     def _tick(self, now: float) -> None:
         from helideck.control.supervisor import ramp_step
 
@@ -242,23 +296,41 @@ class SimDrives:
                 self.fault[i] = 1
             if not (self.lo <= sp <= self.hi) and self.fault[i] == 0 and want:
                 self.fault[i] = 3
+            if want and not self.enabled[i] and self.fault[i] == 0:
+                self._hb_t[i] = now  # the watchdog runs from the enable on
             self.enabled[i] = want and self.fault[i] == 0
             stop = bool(ctrl & CONTROL["QUICK_STOP"]) or self.fault[i] != 0 or not self.enabled[i]
             if stop and not self._stopping[i]:  # the stop point, fixed when the stop begins: braking at a_max
-                self.target[i] = self.pos[i] + np.sign(self.vel[i]) * self.vel[i] ** 2 / (2 * self.a_max)
+                p0, v0 = (self.plant.p[i], self.plant.v[i]) if self.plant is not None else (self.pos[i], self.vel[i])
+                self.target[i] = p0 + np.sign(v0) * v0 ** 2 / (2 * self.a_max)
             elif not stop:
                 self.target[i] = sp
             self._stopping[i] = stop
-        p, v = ramp_step(self.pos, self.vel, np.clip(self.target, self.lo, self.hi), self.v_max, self.a_max, self.dt)
-        self.pos, self.vel = p, v
+        if self.plant is None:
+            tgt = np.clip(self.target, self.lo, self.hi)
+            if np.any(self._stopping):  # a stop: time-optimal braking to the stop point
+                p, v = ramp_step(self.pos, self.vel, tgt, self.v_max, self.a_max, self.dt)
+            else:  # cyclic synchronous position: follow each set-point within 5 ms, v and a limited
+                v = np.clip(np.clip((tgt - self.pos) / max(0.005, self.dt), -self.v_max, self.v_max),
+                            self.vel - self.a_max * self.dt, self.vel + self.a_max * self.dt)
+                p = self.pos + 0.5 * (self.vel + v) * self.dt
+            self.pos, self.vel = p, v
+        else:  # the drives' generator, position loop, actuators and platform (the project's models)
+            pl = self.plant
+            if pl.failed and self.fault.max() == 0:
+                self.fault[:] = 5
+            pl.advance(self.target, self._n_sub, stopping=bool(np.any(self._stopping)))
+            self.pos, self.vel, self.force = pl.lengths.copy(), pl.speeds.copy(), pl.forces.copy()
         for i in range(3):
             st = (STATUS["ENABLED"] if self.enabled[i] else 0) | (STATUS["FAULT"] if self.fault[i] else 0) | \
                  (STATUS["WATCHDOG"] if self.fault[i] == 1 else 0) | \
                  (STATUS["TARGET"] if abs(self.pos[i] - self.target[i]) < 1e-5 else 0)
             ctrl, = self._get_hr(i, HR["CONTROL"])
             st |= STATUS["QUICK_STOP"] if (ctrl & CONTROL["QUICK_STOP"]) or self.fault[i] else 0
-            self._set_ir(i, 0, [st] + to_regs(int(round(self.pos[i] * 1e6))) + to_regs(int(round(self.vel[i] * 1e6)))
-                         + [int(self.fault[i])])
+            block = ([st] + to_regs(int(round((self.pos[i] + self.encoder_offset[i]) * 1e6))) + to_regs(int(round(self.vel[i] * 1e6)))
+                     + [int(self.fault[i])] + to_regs(int(round(self.force[i] * 10.0))))
+            self._set_ir(i, 0, block)
+            self._set_hr(i, MIRROR, block)
 
     async def _main(self) -> None:
         from pymodbus.server import ModbusTcpServer

@@ -13,6 +13,9 @@ is classified before anything may use it:
   that count, nothing is flagged;
 * otherwise ``VALID``.
 
+The decoding and the classification live in the transport-independent :class:`MruInput`; the serial
+receiver (:class:`helideck.io.mru_serial.MruSerialReceiver`) shares them.
+
 :meth:`MruReceiver.current` says what the controller may use now: the last VALID sample, if it is not
 older (by receive time, the runtime's monotonic clock) than ``stale_s``; ``STALE`` otherwise. Neither
 format carries a sequence number or a time: a duplicated datagram is an exact repeat (counted, harmless
@@ -31,7 +34,7 @@ from __future__ import annotations
 import math
 import socket
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -39,7 +42,7 @@ from helideck.errors import ParameterError, check_positive
 from helideck.io.mru_codecs import (AttitudeSample, Em3000StreamDecoder, MruStatus, Tss1StreamDecoder,
                                     encode_em3000_sample, encode_tss1_sample)
 
-__all__ = ["MruReceiver", "Classified", "FaultPlan", "sim_mru_samples", "encode_stream", "stream_udp", "FORMATS"]
+__all__ = ["MruInput", "MruReceiver", "Classified", "make_stream_decoder", "FaultPlan", "sim_mru_samples", "encode_stream", "stream_udp", "FORMATS"]
 
 FORMATS = ("tss1", "em3000")
 
@@ -53,7 +56,7 @@ class Classified:
 
 @dataclass
 class _Counts:
-    datagrams: int = 0
+    datagrams: int = 0  # UDP datagrams (serial: reads that returned bytes)
     samples: int = 0
     valid: int = 0
     invalid: int = 0
@@ -61,37 +64,53 @@ class _Counts:
     frozen: int = 0
     repeats: int = 0
     rejected_bytes: int = 0
+    bytes: int = 0  # bytes received
+    read_errors: int = 0  # transport errors on a read (serial: the device went away)
 
 
-class MruReceiver:
-    """UDP MRU input (module docstring). ``port=0`` binds an ephemeral port (see :attr:`address`)."""
+def make_stream_decoder(fmt: str):
+    """The codecs' resynchronising stream decoder for ``fmt`` (:data:`FORMATS`)."""
+    if fmt not in FORMATS:
+        raise ParameterError("format", fmt, "one of " + ", ".join(FORMATS))
+    return Tss1StreamDecoder() if fmt == "tss1" else Em3000StreamDecoder()
 
-    def __init__(self, fmt: str = "tss1", host: str = "127.0.0.1", port: int = 0, *, stale_s: float = 0.1,
-                 frozen_n: int = 10, max_angle_rad: float = math.radians(45.0), max_heave_m: float = 20.0) -> None:
+
+class MruInput:
+    """Transport-independent MRU input: decodes bytes with the codecs' stream decoders and classifies
+    every sample (module docstring). Subclasses read a transport in :meth:`poll` and hand the bytes to
+    :meth:`_ingest`; :class:`MruReceiver` (UDP) and :class:`helideck.io.mru_serial.MruSerialReceiver`.
+
+    Parameters
+    ----------
+    fmt : {"tss1", "em3000"}
+    stale_s : float
+        Age [s] past which the last valid sample is no longer used (``STALE``).
+    frozen_n : int
+        Identical consecutive samples that make the stream ``FROZEN`` (>= 2).
+    max_angle_rad, max_heave_m : float
+        Plausibility limits on roll/pitch [rad] and heave [m] (``OUT_OF_RANGE`` beyond).
+    """
+
+    def __init__(self, fmt: str = "tss1", *, stale_s: float = 0.1, frozen_n: int = 10,
+                 max_angle_rad: float = math.radians(45.0), max_heave_m: float = 20.0) -> None:
         if fmt not in FORMATS:
             raise ParameterError("format", fmt, "one of " + ", ".join(FORMATS))
         check_positive("stale_s", stale_s)
         if int(frozen_n) != frozen_n or frozen_n < 2:
             raise ParameterError("frozen_n", frozen_n, "an integer >= 2")
+        check_positive("max_angle_rad", max_angle_rad)
+        check_positive("max_heave_m", max_heave_m)
         self.fmt = fmt
         self.stale_s = float(stale_s)
         self.frozen_n = int(frozen_n)
         self.max_angle_rad = float(max_angle_rad)
         self.max_heave_m = float(max_heave_m)
-        self._dec = Tss1StreamDecoder() if fmt == "tss1" else Em3000StreamDecoder()
-        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
-        self._sock.bind((host, int(port)))
-        self._sock.setblocking(False)
+        self._dec = make_stream_decoder(fmt)
         self.counts = _Counts()
         self._last_key: tuple | None = None
         self._repeat = 0
         self.last_valid: Classified | None = None
         self.last: Classified | None = None
-
-    @property
-    def address(self) -> tuple[str, int]:
-        return self._sock.getsockname()
 
     def _classify(self, s: AttitudeSample, t_rx: float) -> Classified:
         key = (s.roll_rad, s.pitch_rad, s.heave_m)
@@ -116,26 +135,26 @@ class MruReceiver:
             self.counts.valid += 1
         return Classified(s, verdict, t_rx)
 
-    def poll(self, now: float) -> list[Classified]:
-        """Read every pending datagram; the classified samples (receive time ``now``)."""
+    def _ingest(self, data: bytes, now: float, *, datagram: bool) -> list[Classified]:
+        """Decode ``data`` received at ``now`` (one datagram on its own, or the next chunk of a byte
+        stream whose partial frame waits for the next chunk) and classify its samples."""
+        self.counts.bytes += len(data)
+        before = self._dec.stats.discarded_bytes
+        samples = self._dec.feed_datagram(data, t_s=now) if datagram else self._dec.feed(data, t_s=now)
         out = []
-        while True:
-            try:
-                data = self._sock.recv(65536)
-            except (BlockingIOError, InterruptedError):
-                break
-            self.counts.datagrams += 1
-            before = self._dec.stats.discarded_bytes if hasattr(self._dec, "stats") else 0
-            for s in self._dec.feed_datagram(data, t_s=now):
-                self.counts.samples += 1
-                c = self._classify(s, now)
-                out.append(c)
-                self.last = c
-                if c.verdict == "VALID":
-                    self.last_valid = c
-            if hasattr(self._dec, "stats"):
-                self.counts.rejected_bytes += max(0, self._dec.stats.discarded_bytes - before)
+        for s in samples:
+            self.counts.samples += 1
+            c = self._classify(s, now)
+            out.append(c)
+            self.last = c
+            if c.verdict == "VALID":
+                self.last_valid = c
+        self.counts.rejected_bytes += max(0, self._dec.stats.discarded_bytes - before)
         return out
+
+    def poll(self, now: float) -> list[Classified]:  # pragma: no cover - abstract
+        """Read everything pending on the transport; the classified samples (receive time ``now``)."""
+        raise NotImplementedError
 
     def current(self, now: float) -> tuple[str, AttitudeSample | None, float]:
         """``(status, sample, age)``: VALID with the last valid sample when it is fresh; otherwise the
@@ -149,14 +168,53 @@ class MruReceiver:
             return "STALE", None, age
         return "VALID", self.last_valid.sample, age
 
+    def close(self) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+class MruReceiver(MruInput):
+    """UDP MRU input (module docstring). ``port=0`` binds an ephemeral port (see :attr:`address`);
+    thresholds as :class:`MruInput`."""
+
+    def __init__(self, fmt: str = "tss1", host: str = "127.0.0.1", port: int = 0, *, stale_s: float = 0.1,
+                 frozen_n: int = 10, max_angle_rad: float = math.radians(45.0), max_heave_m: float = 20.0) -> None:
+        super().__init__(fmt, stale_s=stale_s, frozen_n=frozen_n, max_angle_rad=max_angle_rad, max_heave_m=max_heave_m)
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+            self._sock.bind((host, int(port)))
+        except OSError:
+            self._sock.close()
+            raise
+        self._sock.setblocking(False)
+
+    @property
+    def address(self) -> tuple[str, int]:
+        return self._sock.getsockname()
+
+    def poll(self, now: float) -> list[Classified]:
+        """Read every pending datagram; the classified samples (receive time ``now``)."""
+        out = []
+        while True:
+            try:
+                data = self._sock.recv(65536)
+            except (BlockingIOError, InterruptedError):
+                break
+            self.counts.datagrams += 1
+            out.extend(self._ingest(data, now, datagram=True))
+        return out
+
     def close(self) -> None:
         self._sock.close()
 
     def __enter__(self) -> "MruReceiver":
         return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
 
 
 # ------------------------------------------------------------------------------------- simulated MRU

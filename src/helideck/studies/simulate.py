@@ -50,7 +50,7 @@ from helideck.studies.scenario import Scenario
 from helideck.studies.touchdown import scaled_defaults
 from helideck.studies.track import TrackSpec, run_track
 
-__all__ = ["SimulationResult", "run_simulation", "prepare", "G"]
+__all__ = ["SimulationResult", "run_simulation", "prepare", "scenario_mru", "compensation_spec_for", "G"]
 
 G = 9.80665
 DECK_RATE_HZ = 100.0
@@ -234,6 +234,43 @@ def _deck_record(pp: Prepared, duration_s: float) -> tuple[DeckMotionRecord, flo
     return rec, k
 
 
+def scenario_mru(pp: Prepared, duration_s: float):
+    """The scenario's ship and deck motion, the base motion that fades in from rest, and what its MRU
+    delivers: ``(record, froude scale, base (N, 6) at record.t, MRUSamples, MRUSpec)``. The main job and
+    the runtime's simulated MRU (``helideck sim-mru --scenario``) share it, so both see the same samples."""
+    sc = pp.scenario
+    rec, k = _deck_record(pp, duration_s)
+    # the deck motion fades in from rest (the same C2 profile as the compensation): the plant starts
+    # assembled at home on a level base, and the statistics are taken after the fade
+    c = sc.compensation
+    fade_rec = _fade(rec.t, 0.5 * c.ramp_s)[:, :1]
+    base = fade_rec * np.column_stack([rec.p_WD - rec.p_WD.mean(axis=0), rec.rpy_WS])
+    m = sc.mru
+    mru_spec = MRUSpec(seed=sc.sea.seed + m.seed_offset, rate_hz=m.rate_hz, roll_noise_rad=math.radians(m.roll_noise_deg),
+                       pitch_noise_rad=math.radians(m.pitch_noise_deg), heave_noise_m=m.heave_noise_m * k,
+                       heave_noise_frac=m.heave_noise_frac, latency_s=m.latency_s, dropout_prob=m.dropout_prob,
+                       dropout_mean_len=m.dropout_mean_len, heave_noise_bandwidth_hz=m.heave_noise_bandwidth_hz / math.sqrt(k))
+    truth = base[:, [3, 4, 2, 5]]  # roll, pitch, heave, yaw of the (faded) deck
+    return rec, k, base, sample(mru_spec, rec.t, truth), mru_spec
+
+
+def compensation_spec_for(sc: Scenario, actuator, heave_sigma_m: float) -> CompensationSpec:
+    """The compensation settings of a scenario, Froude-scaled (the main job and the runtime share them).
+    ``heave_sigma_m``: the MRU's heave error (``MRUSamples.heave_sigma_m``)."""
+    c, m, k = sc.compensation, sc.mru, sc.ship.scale
+    bw = m.heave_noise_bandwidth_hz / math.sqrt(k)
+    return CompensationSpec(heave=c.heave, heave_gain=c.heave_gain, washout_omega_rad_s=c.washout_omega_rad_s / math.sqrt(k),
+                            heave_lowpass_hz=c.heave_lowpass_hz / math.sqrt(k), latency_s=m.latency_s, lead_s=c.lead_s,
+                            soft_margin_m=c.soft_margin_m, warn_margin_m=c.warn_margin_m, knee_m=c.knee_m * k,
+                            angle_noise_rad=max(math.radians(m.roll_noise_deg), 1e-6),
+                            # a coloured heave error is signal to the tracker: only its sample-to-sample part
+                            # (sigma x 2 pi bandwidth / rate) is measurement noise
+                            heave_noise_m=max(heave_sigma_m * (min(1.0, 2 * math.pi * bw / m.rate_hz) if bw > 0 else 1.0), 1e-5),
+                            tracker_omega_rad_s=1.5 / math.sqrt(k),
+                            leg_speed_max_m_s=(c.speed_fraction * actuator.no_load_speed_m_s
+                                               if c.speed_fraction is not None and actuator.no_load_speed_m_s else None))
+
+
 def _fade(t: np.ndarray, ramp_s: float) -> np.ndarray:
     """(N, 3): the C2 rest-to-rest profile s(t) and its two derivatives (thesis (4.65))."""
     if ramp_s <= 0:
@@ -257,37 +294,14 @@ def run_simulation(sc: Scenario, *, progress=None, design: Design | None = None,
     t = np.arange(n) * dt
 
     say("ship and deck motion", 0, 1)
-    rec, k = _deck_record(pp, T + 1.0)
+    rec, k, base, mru, mru_spec = scenario_mru(pp, T + 1.0)
     from scipy.interpolate import CubicSpline
 
-    # the deck motion fades in from rest (the same C2 profile as the compensation): the plant starts
-    # assembled at home on a level base, and the statistics are taken after the fade
     c = sc.compensation
-    fade_rec = _fade(rec.t, 0.5 * c.ramp_s)[:, :1]
-    base = fade_rec * np.column_stack([rec.p_WD - rec.p_WD.mean(axis=0), rec.rpy_WS])
     base_pose = CubicSpline(rec.t, base, axis=0)(t)
 
-    say("MRU", 0, 1)
-    m = sc.mru
-    mru_spec = MRUSpec(seed=sc.sea.seed + m.seed_offset, rate_hz=m.rate_hz, roll_noise_rad=math.radians(m.roll_noise_deg),
-                       pitch_noise_rad=math.radians(m.pitch_noise_deg), heave_noise_m=m.heave_noise_m * k,
-                       heave_noise_frac=m.heave_noise_frac, latency_s=m.latency_s, dropout_prob=m.dropout_prob,
-                       dropout_mean_len=m.dropout_mean_len, heave_noise_bandwidth_hz=m.heave_noise_bandwidth_hz / math.sqrt(k))
-    truth = base[:, [3, 4, 2, 5]]  # roll, pitch, heave, yaw of the (faded) deck
-    mru = sample(mru_spec, rec.t, truth)
-
     say("compensation references", 0, 1)
-    cspec = CompensationSpec(heave=c.heave, heave_gain=c.heave_gain, washout_omega_rad_s=c.washout_omega_rad_s / math.sqrt(k),
-                             heave_lowpass_hz=c.heave_lowpass_hz / math.sqrt(k), latency_s=m.latency_s, lead_s=c.lead_s,
-                             soft_margin_m=c.soft_margin_m, warn_margin_m=c.warn_margin_m, knee_m=c.knee_m * k,
-                             angle_noise_rad=max(math.radians(m.roll_noise_deg), 1e-6),
-                             # a coloured heave error is signal to the tracker: only its sample-to-sample part
-                             # (sigma x 2 pi bandwidth / rate) is measurement noise
-                             heave_noise_m=max(mru.heave_sigma_m * (min(1.0, 2 * math.pi * mru_spec.heave_noise_bandwidth_hz
-                                                                        / m.rate_hz) if mru_spec.heave_noise_bandwidth_hz > 0 else 1.0), 1e-5),
-                             tracker_omega_rad_s=1.5 / math.sqrt(k),
-                             leg_speed_max_m_s=(c.speed_fraction * pp.actuator.no_load_speed_m_s
-                                                if c.speed_fraction is not None and pp.actuator.no_load_speed_m_s else None))
+    cspec = compensation_spec_for(sc, pp.actuator, mru.heave_sigma_m)
     cr = compensation_reference(kin, t, mru.t_s, mru.values[:, :4], mru.valid, cspec)
     home_L = kin.home().lengths
     f = _fade(t, c.ramp_s)

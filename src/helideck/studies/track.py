@@ -222,36 +222,15 @@ def _controller(spec: TrackSpec, m_leg: np.ndarray, ff: np.ndarray, fmax: float)
         raise ParameterError("gains", sorted(g), f"parameters of the {spec.controller} controller", detail=str(exc)) from None
 
 
-def run_track(design: Design, spec: TrackSpec, *, reference: np.ndarray | None = None,
-              base_pose_W: np.ndarray | None = None, progress=None) -> SimResult:
-    """Run one tracking simulation; see :class:`TrackSpec`.
+def kernel_setup(design: Design, spec: TrackSpec):
+    """The engine's inputs for a design and spec at home: plant parameters and state, controller,
+    actuator and identifier states (shared by :func:`run_track` and the runtime's simulated drives,
+    :class:`helideck.studies.servo_plant.ServoPlant`)."""
+    from types import SimpleNamespace
 
-    ``reference`` (N, 3, 3) replaces the leg references (e.g. from
-    :func:`helideck.control.compensation.compensation_reference`); ``base_pose_W`` (N, 6) replaces
-    ``spec.deck_motion`` as the base's world motion (MuJoCo plant). ``progress(done, total)`` is called
-    between chunks of the MuJoCo run.
-    """
     kin = ExactKinematics(design)
     geo = design.geometry
-    z = geo.home_height_m if spec.z_m is None else check_finite("z", spec.z_m)
     home = kin.home()
-    target = kin.ik(z, spec.roll_rad, spec.pitch_rad)  # raises with limits
-    n = int(round(spec.duration_s / spec.dt_s))
-    t = np.arange(n) * spec.dt_s
-    if reference is None:
-        jr = joint_reference(kin, home.pose[2:5], target.pose[2:5], spec.t_start_s, spec.t_start_s + spec.t_move_s, t)
-        ref = np.ascontiguousarray(np.stack([jr.lengths, jr.rates, jr.accelerations], axis=1))
-    else:
-        ref = np.ascontiguousarray(reference, dtype=float)
-        if ref.shape != (n, 3, 3) or not np.isfinite(ref).all():
-            raise ParameterError("reference.shape", ref.shape, f"({n}, 3, 3), finite")
-    if base_pose_W is not None:
-        base_pose_W = np.ascontiguousarray(base_pose_W, dtype=float)
-        if base_pose_W.shape != (n, 6) or not np.isfinite(base_pose_W).all():
-            raise ParameterError("base_pose_W.shape", base_pose_W.shape, f"({n}, 6), finite")
-        if spec.plant != "mujoco":
-            raise ParameterError("plant", spec.plant, "'mujoco' for a moving base")
-
     body = disc(spec.platform_mass_kg, geo.platform_radius_m, spec.thickness_m, com_height_m=spec.com_height_m)
     gB = np.array([0.0, 0.0, -spec.gravity_m_s2])
     b = spec.damping_N_s_m
@@ -300,6 +279,44 @@ def run_track(design: Design, spec: TrackSpec, *, reference: np.ndarray | None =
         ids = [AlgebraicIdentifier(IdentifierParams()) for _ in range(3)]
     ip = np.ascontiguousarray(np.stack([ident.pack() for ident in ids]))
     ist = np.ascontiguousarray(np.stack([ident.new_state(0.0) for ident in ids]))
+
+    return SimpleNamespace(kin=kin, home=home, body=body, gB=gB, b=b, legs=legs, pp=pp, x0=x0, true_share=true_share,
+                           ap_rec=ap_rec, ap=ap, ctrl=ctrl, acs=acs, ip=ip, ist=ist, fmax=fmax)
+
+
+def run_track(design: Design, spec: TrackSpec, *, reference: np.ndarray | None = None,
+              base_pose_W: np.ndarray | None = None, progress=None) -> SimResult:
+    """Run one tracking simulation; see :class:`TrackSpec`.
+
+    ``reference`` (N, 3, 3) replaces the leg references (e.g. from
+    :func:`helideck.control.compensation.compensation_reference`); ``base_pose_W`` (N, 6) replaces
+    ``spec.deck_motion`` as the base's world motion (MuJoCo plant). ``progress(done, total)`` is called
+    between chunks of the MuJoCo run.
+    """
+    kin = ExactKinematics(design)
+    geo = design.geometry
+    z = geo.home_height_m if spec.z_m is None else check_finite("z", spec.z_m)
+    home = kin.home()
+    target = kin.ik(z, spec.roll_rad, spec.pitch_rad)  # raises with limits
+    n = int(round(spec.duration_s / spec.dt_s))
+    t = np.arange(n) * spec.dt_s
+    if reference is None:
+        jr = joint_reference(kin, home.pose[2:5], target.pose[2:5], spec.t_start_s, spec.t_start_s + spec.t_move_s, t)
+        ref = np.ascontiguousarray(np.stack([jr.lengths, jr.rates, jr.accelerations], axis=1))
+    else:
+        ref = np.ascontiguousarray(reference, dtype=float)
+        if ref.shape != (n, 3, 3) or not np.isfinite(ref).all():
+            raise ParameterError("reference.shape", ref.shape, f"({n}, 3, 3), finite")
+    if base_pose_W is not None:
+        base_pose_W = np.ascontiguousarray(base_pose_W, dtype=float)
+        if base_pose_W.shape != (n, 6) or not np.isfinite(base_pose_W).all():
+            raise ParameterError("base_pose_W.shape", base_pose_W.shape, f"({n}, 6), finite")
+        if spec.plant != "mujoco":
+            raise ParameterError("plant", spec.plant, "'mujoco' for a moving base")
+
+    ks = kernel_setup(design, spec)
+    body, gB, b, legs, pp, x0, true_share = ks.body, ks.gB, ks.b, ks.legs, ks.pp, ks.x0, ks.true_share
+    ap_rec, ap, ctrl, acs, ip, ist = ks.ap_rec, ks.ap, ks.ctrl, ks.acs, ks.ip, ks.ist
 
     rng = np.random.default_rng(spec.seed)
     noise = rng.normal(0.0, spec.noise_m, (n, 3)) if spec.noise_m > 0 else np.zeros((n, 3))

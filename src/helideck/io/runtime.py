@@ -1,0 +1,705 @@
+"""The control runtime (issue 9, part 1): ``helideck run --config FILE``.
+
+A fixed-rate loop on the monotonic clock (200 Hz by default). Each tick:
+
+1. **read inputs:** every pending MRU sample (classified VALID / INVALID / OUT_OF_RANGE / FROZEN,
+   and STALE when none is fresh: :mod:`helideck.io.mru_udp`, :mod:`helideck.io.mru_serial`), and the
+   drives' positions, speeds, forces and status (:class:`helideck.io.drives.DriveBus` over Modbus TCP,
+   or the ASCII microcontroller protocol of :mod:`helideck.io.la23_ascii`);
+2. **estimate:** the causal compensation pipeline
+   (:class:`helideck.control.compensation.OnlineCompensator`) takes every sample (an invalid one is held,
+   never used) and evaluates a node at each new sample; the control-rate reference extrapolates the
+   last node. The deck's world attitude is estimated from the MRU and the forward kinematics of the
+   measured legs;
+3. **control:** the command per output mode (homing ramp, compensation with a C2 fade-in, hold, ramp to
+   neutral, quick stop, disabled), rate-clamped to the supervisor's speed limit;
+4. **check safety:** the supervisor (:mod:`helideck.control.supervisor`) with the tick's measurements
+   and the operator's commands;
+5. **write outputs:** the drives' control word when it changes, the set-points and the heartbeat every
+   tick (the drives' own watchdog stops them when this loop goes silent);
+6. **record:** telemetry (non-blocking, dropped and counted when the disk is slow) and events
+   (durable, fsynced) through :class:`helideck.io.recorder.Recorder`.
+
+Deadlines are absolute (``t0 + k T``): the loop does not drift. A tick that ends after the next
+deadline is an overrun; the missed ticks are skipped (never run late in a burst) and counted, and the
+period and work-time distributions are kept for the summary. Only ``time.monotonic`` schedules;
+the wall clock only stamps events, so a wall-clock jump changes nothing (tested).
+
+**The software is not the safety function** (``docs/runtime.md``): the hardwired e-stop and the drives'
+own stop and watchdog are.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import socket
+import threading
+import time
+import tomllib
+from collections import deque
+from pathlib import Path
+from typing import Any, Literal
+from urllib.parse import parse_qs, urlparse
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from helideck.control.compensation import OnlineCompensator
+from helideck.control.supervisor import Command, Inputs, Mode, State, Supervisor, SupervisorConfig, ramp_step
+from helideck.control.trajectory import unit_profile
+from helideck.errors import ConfigError, ParameterError
+from helideck.kinematics.exact import ExactKinematics
+
+__all__ = ["RuntimeConfig", "load_runtime_config", "runtime_config_from_mapping", "Runtime", "STATE_CODES",
+           "MODE_CODES"]
+
+STATE_CODES = {s: i for i, s in enumerate(State)}
+MODE_CODES = {m: i for i, m in enumerate(Mode)}
+VERDICT_CODES = {"VALID": 0, "INVALID": 1, "OUT_OF_RANGE": 2, "FROZEN": 3, "STALE": 4}
+
+
+# ----------------------------------------------------------------------------------------------- config
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class RuntimeSection(_Strict):
+    rate_hz: float = Field(200.0, ge=1.0, le=2000.0, description="control rate")
+    scenario: str = Field("default", description="shipped scenario or scenario TOML: design, actuators, MRU and compensation settings")
+    duration_s: float = Field(0.0, ge=0.0, description="stop after this long; 0 = until stopped")
+    commands: list[Literal["HOME", "START"]] = Field(default_factory=list,
+                                                     description="unattended start: HOME when OFF, then START when READY (each once; never after a stop)")
+    control_port: int = Field(0, ge=0, le=65535, description="UDP port on 127.0.0.1 for operator commands (JSON); 0 = none")
+    fade_s: float | None = Field(None, ge=0.0, le=600.0, description="compensation fade-in; default the scenario's compensation.ramp_s")
+    spin_us: float = Field(0.0, ge=0.0, le=2000.0, description="busy-wait this long before each deadline (sleep precision)")
+
+
+class MruSection(_Strict):
+    url: str = Field("udp://127.0.0.1:5601", description="udp://HOST:PORT or serial:///dev/ttyX?baud=19200")
+    format: Literal["tss1", "em3000"] = "tss1"
+    rate_hz: float = Field(50.0, gt=0.0, le=1000.0, description="the MRU's nominal output rate")
+    stale_s: float = Field(0.1, gt=0.0, le=5.0)
+    frozen_n: int = Field(10, ge=2, le=10000)
+    max_angle_deg: float = Field(45.0, gt=0.0, le=90.0)
+    max_heave_m: float = Field(20.0, gt=0.0, le=100.0)
+
+    @field_validator("url")
+    @classmethod
+    def _url(cls, v: str) -> str:
+        u = urlparse(v)
+        if u.scheme == "udp" and u.port is not None and u.hostname:
+            return v
+        if u.scheme == "serial" and (u.path or u.netloc):
+            return v
+        raise ValueError("udp://HOST:PORT or serial:///dev/DEVICE[?baud=N]")
+
+
+class DrivesSection(_Strict):
+    url: str = Field("modbus://127.0.0.1:5020", description="modbus://HOST:PORT or ascii:///dev/ttyX (LA23 microcontroller)")
+    watchdog_ms: int = Field(100, description="the drives' communication watchdog; must be > 0")
+    timeout_ms: float = Field(20.0, gt=0.0, le=1000.0, description="a drive that does not answer within it is 'no answer'")
+
+    @field_validator("url")
+    @classmethod
+    def _url(cls, v: str) -> str:
+        u = urlparse(v)
+        if u.scheme == "modbus" and u.port is not None and u.hostname:
+            return v
+        if u.scheme == "ascii" and (u.path or u.netloc):
+            return v
+        raise ValueError("modbus://HOST:PORT or ascii:///dev/DEVICE")
+
+    @field_validator("watchdog_ms")
+    @classmethod
+    def _wd(cls, v: int) -> int:
+        if v <= 0:
+            raise ValueError("> 0 ms (the drives' communication watchdog must be on; refusing to start without it)")
+        if v > 65535:
+            raise ValueError("<= 65535 ms")
+        return v
+
+
+class SupervisorSection(_Strict):
+    speed_max_m_s: float | None = Field(None, gt=0.0, description="trip limit; default 1.5 x the actuators' no-load speed (the commands are clamped to the no-load speed)")
+    force_max_N: float | None = Field(None, gt=0.0, description="default: the actuators' rated force")
+    tracking_max_m: float = Field(0.05, gt=0.0)
+    singularity_min: float = Field(0.2, ge=0.0, lt=1.0, description="min of cond(home) / cond(pose) of the wrench matrix")
+    hold_s: float = Field(0.5, ge=0.0, le=60.0)
+    recover_s: float = Field(1.0, ge=0.0, le=600.0)
+    warn_fraction: float = Field(0.9, gt=0.0, lt=1.0)
+    accel_max_m_s2: float | None = Field(None, gt=0.0, description="homing and neutral ramps; default: the speed limit in 0.2 s")
+    homing_speed_fraction: float = Field(0.5, gt=0.0, le=1.0)
+
+
+class RecordSection(_Strict):
+    folder: str = Field("out/run", min_length=1)
+    segment_s: float = Field(0.5, gt=0.0, le=1.0, description="telemetry segments; a crash loses at most one")
+    enabled: bool = True
+
+
+class RuntimeSchema(_Strict):
+    runtime: RuntimeSection = RuntimeSection()
+    mru: MruSection = MruSection()
+    drives: DrivesSection = DrivesSection()
+    supervisor: SupervisorSection = SupervisorSection()
+    record: RecordSection = RecordSection()
+
+
+class RuntimeConfig:
+    """A validated runtime configuration with its scenario resolved (:class:`RuntimeSchema`)."""
+
+    def __init__(self, schema: RuntimeSchema, scenario, origin: str) -> None:
+        self.s = schema
+        self.scenario = scenario
+        self.origin = origin
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.s, name)
+
+    def to_dict(self) -> dict:
+        return self.s.model_dump(mode="json")
+
+
+def _first_error(exc: ValidationError, origin: str) -> ConfigError:
+    e = exc.errors()[0]
+    loc = ".".join(str(p) for p in e["loc"]) or "config"
+    if e["type"] == "extra_forbidden":
+        return ConfigError(loc, e.get("input"), "a known key", detail=origin, message=f"unknown key '{loc}'")
+    msg = e["msg"].removeprefix("Value error, ").removeprefix("Input should be ")
+    return ConfigError(loc, e.get("input"), msg, detail=origin)
+
+
+def runtime_config_from_mapping(data: dict, origin: str = "<mapping>") -> RuntimeConfig:
+    """Validate a runtime configuration and resolve its scenario, before anything opens or moves."""
+    try:
+        schema = RuntimeSchema.model_validate(data)
+    except ValidationError as exc:
+        raise _first_error(exc, origin) from None
+    r, d = schema.runtime, schema.drives
+    period_ms = 1000.0 / r.rate_hz
+    if d.watchdog_ms < 3.0 * period_ms:
+        raise ConfigError("drives.watchdog_ms", d.watchdog_ms, f">= 3 control periods ({3 * period_ms:.4g} ms at {r.rate_hz:g} Hz)",
+                          detail=origin)
+    if d.timeout_ms >= d.watchdog_ms:
+        raise ConfigError("drives.timeout_ms", d.timeout_ms, f"< drives.watchdog_ms ({d.watchdog_ms} ms)", detail=origin)
+    sc = _scenario(r.scenario)
+    return RuntimeConfig(schema, sc, origin)
+
+
+def _scenario(ref: str):
+    from helideck.studies.scenario import load_shipped_scenario, scenario_from_mapping
+
+    if ref.lower().endswith(".toml"):
+        p = Path(ref)
+        if not p.is_file():
+            raise ConfigError("runtime.scenario", ref, "a shipped scenario or an existing scenario TOML file")
+        return scenario_from_mapping(tomllib.loads(p.read_text(encoding="utf-8")), origin=str(p))
+    try:
+        return load_shipped_scenario(ref)
+    except ConfigError as exc:
+        raise ConfigError("runtime.scenario", ref, exc.limit) from None
+
+
+def load_runtime_config(path: str | Path) -> RuntimeConfig:
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError("--config", str(p), "an existing runtime configuration (TOML)")
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError("--config", str(p), "valid TOML", detail=str(exc)) from None
+    return runtime_config_from_mapping(data, origin=str(p))
+
+
+def _rot(a: float, b: float, c: float) -> np.ndarray:
+    """``Rx(a) Ry(b) Rz(c)`` (docs/conventions.md) for one attitude: the library's vectorised
+    ``rpy_to_matrix`` costs ~0.3 ms per scalar call, this ~5 us (checked equal in tests/test_runtime.py)."""
+    ca, sa, cb, sb, cc, sc = math.cos(a), math.sin(a), math.cos(b), math.sin(b), math.cos(c), math.sin(c)
+    return np.array([[cb * cc, -cb * sc, sb],
+                     [ca * sc + sa * sb * cc, ca * cc - sa * sb * sc, -sa * cb],
+                     [sa * sc - ca * sb * cc, sa * cc + ca * sb * sc, ca * cb]])
+
+
+def _rpy(R: np.ndarray) -> tuple[float, float, float]:
+    """The inverse of :func:`_rot` (away from pitch = +-90 deg)."""
+    return (math.atan2(-R[1, 2], R[2, 2]), math.asin(max(-1.0, min(1.0, R[0, 2]))), math.atan2(-R[0, 1], R[0, 0]))
+
+
+def _cond(kin, pose: np.ndarray) -> float:
+    """Condition number of the scaled wrench matrix at a pose (the singularity measure the design tool
+    reports, ``kinematics.singularity.singularity_measures['wrench_cond']``, without the rest)."""
+    from helideck.kinematics.jacobian import jacobians
+
+    g = kin.design.geometry
+    W = jacobians(g, pose[None]).W[0].copy()
+    W[3:] /= g.platform_radius_m
+    sv = np.linalg.svd(W, compute_uv=False)
+    return float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf
+
+
+# ----------------------------------------------------------------------------------------------- peers
+def open_mru(cfg: MruSection):
+    """The MRU receiver the configuration names."""
+    kw = dict(stale_s=cfg.stale_s, frozen_n=cfg.frozen_n, max_angle_rad=math.radians(cfg.max_angle_deg),
+              max_heave_m=cfg.max_heave_m)
+    u = urlparse(cfg.url)
+    if u.scheme == "udp":
+        from helideck.io.mru_udp import MruReceiver
+
+        return MruReceiver(cfg.format, u.hostname, u.port, **kw)
+    from helideck.io import mru_serial
+
+    q = parse_qs(u.query)
+    baud = int(q.get("baud", ["19200"])[0])
+    return mru_serial.MruSerialReceiver(u.path or u.netloc, cfg.format, baudrate=baud, **kw)
+
+
+def open_drives(cfg: DrivesSection, origin_m: float = 0.0):
+    """The drive bus the configuration names; ``origin_m``: the leg length at zero stroke (the ASCII
+    microcontroller reports strokes, the runtime works in leg lengths)."""
+    u = urlparse(cfg.url)
+    if u.scheme == "modbus":
+        from helideck.io.drives import DriveBus
+
+        return DriveBus(u.hostname, u.port, timeout_s=cfg.timeout_ms * 1e-3)
+    from helideck.io import la23_ascii
+
+    return la23_ascii.AsciiDriveBus(u.path or u.netloc, timeout_s=cfg.timeout_ms * 1e-3, origin_m=origin_m)
+
+
+class _CommandPort:
+    """Operator commands as JSON datagrams on 127.0.0.1 (``{"cmd": "STOP"}``; ``{"cmd": "STATUS"}``
+    only asks); every datagram is answered with the state. Polled by the loop, never blocking."""
+
+    def __init__(self, port: int) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", int(port)))
+        self.sock.setblocking(False)
+
+    def poll(self) -> list[tuple[str, Any]]:
+        out = []
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(4096)
+            except (BlockingIOError, InterruptedError):
+                return out
+            try:
+                cmd = str(json.loads(data.decode("utf-8")).get("cmd", "")).upper()
+            except (ValueError, AttributeError, UnicodeDecodeError):
+                cmd = "?"
+            out.append((cmd, addr))
+
+    def reply(self, addr, obj: dict) -> None:
+        try:
+            self.sock.sendto(json.dumps(obj).encode(), addr)
+        except OSError:
+            pass
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class _EventWriter:
+    """Events from the loop to the recorder's durable log on a thread of their own: the loop never
+    waits for a disk (a slow disk delays an event's fsync, never the loop; an event is never dropped:
+    the queue is unbounded and drained before the runtime ends)."""
+
+    def __init__(self, rec) -> None:
+        import queue
+
+        self.rec = rec
+        self.q: "queue.Queue" = queue.Queue()
+        self.errors = 0
+        self.th = threading.Thread(target=self._run, name="runtime-events", daemon=True)
+        self.th.start()
+
+    def _run(self) -> None:
+        while True:
+            item = self.q.get()
+            if item is None:
+                return
+            code, text, kw = item
+            try:
+                self.rec.event(code, text, **kw)
+            except Exception:  # noqa: BLE001 - the recorder keeps failed events pending itself
+                self.errors += 1
+
+    def event(self, code: str, text: str = "", **kw) -> None:
+        self.q.put((code, text, kw))
+
+    def close(self) -> None:
+        self.q.put(None)
+        self.th.join()
+
+
+class _NullRecorder:
+    stats = {"records": 0, "dropped": 0}
+
+    def add_channel(self, *a, **k) -> None: ...
+    def record(self, *a, **k) -> bool: return True
+    def event(self, *a, **k) -> int: return -1
+    def close(self) -> None: ...
+
+
+# ----------------------------------------------------------------------------------------------- loop
+class Runtime:
+    """The fixed-rate loop (module docstring). ``mru``, ``drives``, ``recorder`` replace the peers the
+    configuration names (tests); ``clock`` is the monotonic clock."""
+
+    def __init__(self, cfg: RuntimeConfig, *, mru=None, drives=None, recorder=None, clock=time.monotonic) -> None:
+        from helideck.studies.simulate import prepare
+
+        self.cfg = cfg
+        self.clock = clock
+        pp = prepare(cfg.scenario)
+        self.design, self.actuator = pp.design, pp.actuator
+        self.kin = ExactKinematics(self.design)
+        self.home = self.kin.home().lengths.copy()
+        self.z_home = float(self.kin.home().pose[2])
+        lim = self.design.limits
+        s = cfg.supervisor
+        v_act = self.actuator.no_load_speed_m_s or 0.1
+        # the commands never ask more than the actuators' no-load speed; the trip limit sits above it, with
+        # room for the drives catching up after a late tick
+        self.v_max = min(v_act, s.speed_max_m_s) if s.speed_max_m_s else v_act
+        self.v_trip = s.speed_max_m_s or 1.5 * v_act
+        self.a_max = s.accel_max_m_s2 or self.v_max / 0.2
+        f_max = s.force_max_N or self.actuator.rated_force_N or 1e9
+        self.sup = Supervisor(SupervisorConfig(
+            leg_min_m=lim.leg_min_m, leg_max_m=lim.leg_max_m, speed_max_m_s=self.v_trip, force_max_N=f_max,
+            tracking_max_m=s.tracking_max_m, singularity_min=s.singularity_min,
+            drive_watchdog_s=cfg.drives.watchdog_ms * 1e-3, warn_fraction=s.warn_fraction, hold_s=s.hold_s,
+            recover_s=s.recover_s))
+        c = cfg.scenario.compensation
+        self.fade_s = cfg.runtime.fade_s if cfg.runtime.fade_s is not None else c.ramp_s
+        from helideck.studies.simulate import compensation_spec_for
+
+        m = cfg.scenario.mru
+        k = cfg.scenario.ship.scale
+        # the MRU's heave error for a heave of 1 m x scale (the tracker's noise level; the main job takes
+        # the record's amplitude, unknown here before the samples arrive)
+        sigma = max(m.heave_noise_m * k, m.heave_noise_frac * k)
+        self.comp = OnlineCompensator(self.kin, compensation_spec_for(cfg.scenario, self.actuator, sigma), cfg.mru.rate_hz)
+        self._cond_home = _cond(self.kin, self.kin.home().pose)
+        self.T = 1.0 / cfg.runtime.rate_hz
+        self._mru, self._drives, self._rec = mru, drives, recorder
+        self._queue: deque = deque()
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self.summary: dict = {}
+
+    # ------------------------------------------------------------------------------ operator
+    def command(self, cmd: str) -> None:
+        """Queue an operator command (HOME, START, STOP, RESET) for the next tick; thread-safe."""
+        c = str(cmd).upper()
+        if c not in {x.value for x in Command}:
+            raise ParameterError("command", cmd, "one of " + ", ".join(x.value for x in Command))
+        with self._lock:
+            self._queue.append(c)
+
+    def request_exit(self) -> None:
+        """End the loop after the current tick (the drives are then stopped and disabled)."""
+        self._stop.set()
+
+    def _warm_up(self) -> None:
+        """Run every kernel the loop uses once (numba compiles or loads on first use), so the first ticks
+        are as fast as the rest; the estimator then starts afresh."""
+        t = 0.0
+        for k in range(3):
+            self.comp.update(t + k * 0.02, 0.01, 0.01, 0.0, 0.0)
+        self.comp.node(0.05)
+        self.comp.reference(0.06)
+        self.comp.reset()
+        fk = self.kin.fk_batch(self.home[None], check_stroke=False)
+        _cond(self.kin, fk.pose[0])
+        unit_profile(np.array([0.5]))
+        ramp_step(self.home, np.zeros(3), self.home, self.v_max, self.a_max, self.T)
+
+    # ------------------------------------------------------------------------------ run
+    def run(self, duration_s: float | None = None) -> dict:
+        cfg = self.cfg
+        dur = cfg.runtime.duration_s if duration_s is None else float(duration_s)
+        mru = self._mru if self._mru is not None else open_mru(cfg.mru)
+        bus = self._drives if self._drives is not None else open_drives(cfg.drives, self.actuator.length_min_m)
+        if self._rec is not None:
+            rec = self._rec
+        elif cfg.record.enabled:
+            from helideck.io.provenance import provenance
+            from helideck.io.recorder import Recorder
+
+            rec = Recorder(cfg.record.folder, segment_s=cfg.record.segment_s,
+                           info=provenance({"config": cfg.to_dict(), "origin": cfg.origin,
+                                            "scenario": cfg.scenario.to_dict()}))
+        else:
+            rec = _NullRecorder()
+        port = _CommandPort(cfg.runtime.control_port) if cfg.runtime.control_port else None
+        try:
+            return self._loop(mru, bus, rec, port, dur)
+        finally:
+            if port is not None:
+                port.close()
+            if self._rec is None:
+                rec.close()
+            if self._mru is None:
+                mru.close()
+            if self._drives is None:
+                bus.close()
+
+    def _loop(self, mru, bus, recorder, port, dur: float) -> dict:
+        events = _EventWriter(recorder)
+
+        class _Rec:  # telemetry straight to the recorder (non-blocking), events through the writer thread
+            record = staticmethod(recorder.record)
+            add_channel = staticmethod(recorder.add_channel)
+            event = staticmethod(events.event)
+
+            @property
+            def stats(self):
+                return recorder.stats
+
+        try:
+            return self._ticks(mru, bus, _Rec(), port, dur)
+        finally:
+            events.close()
+
+    def _ticks(self, mru, bus, rec, port, dur: float) -> dict:  # noqa: C901 - the loop, in order
+        import gc
+
+        cfg, T, kin, sup = self.cfg, self.T, self.kin, self.sup
+        for name, fields in (("mru", ("roll", "pitch", "heave", "yaw", "status")),
+                             ("deck", ("roll", "pitch", "heave")),
+                             ("legs", ("L1", "L2", "L3", "v1", "v2", "v3", "F1", "F2", "F3", "Lcmd1", "Lcmd2", "Lcmd3")),
+                             ("loop", ("period", "work", "overrun", "state", "mode"))):
+            rec.add_channel(name, fields)
+        bus.connect()
+        ok_cfg = bus.configure(cfg.drives.watchdog_ms)
+        rec.event("RUNTIME_START", f"runtime at {cfg.runtime.rate_hz:g} Hz, scenario {cfg.scenario.name}",
+                  t_mono=self.clock(), config=cfg.origin, drives_configured=[bool(x) for x in ok_cfg])
+        auto = list(cfg.runtime.commands)
+        has_cycle = hasattr(bus, "cycle")
+        cyc = None
+        cmd_hist: deque = deque([self.home.copy(), self.home.copy()], maxlen=2)
+        self._warm_up()
+        gc.collect()
+        gc.freeze()  # the start-up heap out of the collector's way: no full collection inside a tick
+        L_cmd = self.home.copy()
+        v_cmd = np.zeros(3)
+        have_meas = False
+        ctrl_word = None
+        mode_prev = None
+        fade_from, t_enter = self.home.copy(), 0.0
+        pending_reset: float | None = None
+        sing_margin, sing_next = 1.0, 0.0
+        mru_verdict_prev = None
+        comm_prev = (True, True, True)
+        codes_prev = ("NONE", "NONE", "NONE")
+        deck_R = np.eye(3)
+        ship_heave = 0.0
+        n_max = int(max(dur, 1.0) / T) + 16 if dur > 0 else 1 << 20
+        periods = np.zeros(min(n_max, 1 << 22))
+        works = np.zeros_like(periods)
+        n_stat = 0
+        overruns = skipped = 0
+        last_overrun_event = -math.inf
+        t0 = self.clock()
+        k = 0
+        t_prev = None
+        state, mode = sup.state, sup.mode(t0)
+        spin = cfg.runtime.spin_us * 1e-6
+        while not self._stop.is_set():
+            deadline = t0 + k * T
+            now = self.clock()
+            if deadline - now > spin:
+                time.sleep(deadline - now - spin)
+            while self.clock() < deadline:
+                pass
+            now = self.clock()
+            if dur > 0 and now - t0 >= dur:
+                break
+            period = (now - t_prev) if t_prev is not None else T
+            t_prev = now
+            # ---- 1. inputs
+            new_valid = False
+            for c in mru.poll(now):
+                s = c.sample
+                yaw = s.yaw_rad if math.isfinite(s.yaw_rad) else 0.0
+                valid = c.verdict == "VALID"
+                self.comp.update(now, s.roll_rad, s.pitch_rad, s.heave_m, yaw, valid=valid)
+                new_valid |= valid
+                rec.record("mru", now, (s.roll_rad, s.pitch_rad, s.heave_m, yaw, VERDICT_CODES.get(c.verdict, 9)))
+                if valid:
+                    deck_R = _rot(s.roll_rad, s.pitch_rad, 0.0)
+                    ship_heave = s.heave_m
+            verdict, _, _ = mru.current(now)
+            mru_ok = verdict == "VALID"
+            if verdict != mru_verdict_prev:
+                rec.event("MRU_" + verdict, f"MRU input {verdict}", t_mono=now)
+                mru_verdict_prev = verdict
+            # the drives' state: from the previous tick's cyclic exchange (one period old, as on a fieldbus),
+            # or read when the bus has no cyclic exchange
+            reads = cyc if cyc is not None else bus.read()
+            comm_ok = tuple(bool(ok) and st is not None for ok, st in reads)
+            L = np.array([st.position_m if (ok and st) else np.nan for ok, st in reads])
+            V = np.array([st.velocity_m_s if (ok and st) else 0.0 for ok, st in reads])
+            F = np.array([st.force_N if (ok and st and math.isfinite(st.force_N)) else 0.0 for ok, st in reads])
+            fault = tuple(bool(st.fault) if (ok and st) else False for ok, st in reads)
+            codes = tuple(st.fault_code if (ok and st) else "NO_ANSWER" for ok, st in reads)
+            if codes != codes_prev:
+                rec.event("DRIVE_STATUS", f"drive fault codes {list(codes)}", t_mono=now, codes=list(codes))
+                codes_prev = codes
+            if comm_ok != comm_prev:
+                rec.event("DRIVE_COMM", f"drive answers {list(comm_ok)}", t_mono=now)
+                comm_prev = comm_ok
+            L_use = np.where(np.isfinite(L), L, L_cmd)
+            if not have_meas and all(comm_ok):
+                L_cmd, have_meas = L_use.copy(), True
+            # ---- 2. estimate
+            if new_valid and self.comp.has_sample:
+                try:
+                    self.comp.node(now)
+                except ParameterError as exc:
+                    rec.event("ESTIMATOR", str(exc), t_mono=now)
+            ref = self.comp.reference(now) if self.comp.last_node is not None else None
+            fk = kin.fk_batch(L_use[None], check_stroke=False)
+            if fk.status[0] == 0:
+                pose = fk.pose[0]
+                rpy = _rpy(deck_R @ _rot(pose[3], pose[4], pose[5]))
+                rec.record("deck", now, (float(rpy[0]), float(rpy[1]),
+                                         float(ship_heave + (deck_R @ pose[:3])[2] - self.z_home)))
+                if now >= sing_next:  # 10 Hz: the SVD costs ~0.1 ms
+                    cond = _cond(kin, pose)
+                    sing_margin = self._cond_home / cond if math.isfinite(cond) and cond > 0 else 0.0
+                    sing_next = now + 0.1
+            # ---- operator commands
+            cmds = []
+            with self._lock:
+                while self._queue:
+                    cmds.append(self._queue.popleft())
+            replies = port.poll() if port is not None else []
+            for c, _ in replies:
+                if c in {x.value for x in Command}:
+                    cmds.append(c)
+            if auto and k == 0 and (any(fault) or not all(comm_ok)):
+                # drives faulted (or silent) at start-up, e.g. on their own watchdog after this runtime
+                # died: an unattended start must not move anything; the operator resets and starts
+                rec.event("AUTO_START_CANCELLED", "drives faulted or silent at start-up: RESET, HOME and START "
+                          "by the operator", t_mono=now, severity="warning", codes=list(codes))
+                auto.clear()
+            if auto:
+                if auto[0] == "HOME" and state is State.OFF and not sup.latched and all(comm_ok) and not any(fault):
+                    cmds.append(auto.pop(0))
+                elif auto[0] == "START" and state is State.READY and mru_ok:
+                    cmds.append(auto.pop(0))
+            if state in (State.QUICK_STOP, State.FAULT) or sup.latched:
+                auto.clear()  # an unattended start never restarts after a stop
+            for c in cmds:
+                rec.event("COMMAND", f"operator {c}", t_mono=now, command=c)
+            if "RESET" in cmds:  # the drives' fault reset first; the supervisor's reset when they are clear
+                auto.clear()
+                bus.control(enable=False, fault_reset=True)
+                ctrl_word = None
+                pending_reset = now + 0.5
+                cmds = [c for c in cmds if c != "RESET"]
+            if pending_reset is not None and (not any(fault) or now >= pending_reset):
+                cmds.append("RESET")
+                pending_reset = None
+            # ---- 3. safety
+            homed = bool(have_meas and np.all(np.abs(L_use - self.home) < 5e-4) and np.all(np.abs(V) < 1e-3)
+                         and np.allclose(L_cmd, self.home))
+            # the tracking error against the set-point sent two ticks ago (one tick of fieldbus delay
+            # and one of the drive's interpolation: what the drive could have reached by now)
+            tracking = (cmd_hist[0] - L_use) if mode in (Mode.TRACK, Mode.HOLD_POSITION, Mode.RAMP_NEUTRAL, Mode.HOMING) else np.zeros(3)
+            x = Inputs(t=now, lengths=tuple(L_use), speeds=tuple(V), forces=tuple(F), tracking=tuple(tracking),
+                       comm_ok=comm_ok, drive_fault=fault, mru_ok=mru_ok, homed=homed, singularity_margin=sing_margin)
+            state, mode, events = sup.step(x, cmds)
+            for e in events:
+                rec.event(e.code, e.text, t_mono=e.t, state_from=e.state_from, state_to=e.state_to, severity=e.severity)
+            # ---- 4. control
+            prev = L_cmd.copy()
+            if mode is Mode.HOMING:
+                if mode_prev is not Mode.HOMING:
+                    L_cmd, v_cmd = L_use.copy(), np.zeros(3)
+                L_cmd, v_cmd = ramp_step(L_cmd, v_cmd, self.home, cfg.supervisor.homing_speed_fraction * self.v_max,
+                                         self.a_max, T)
+            elif mode is Mode.TRACK and ref is not None:
+                if mode_prev is not Mode.TRACK:
+                    fade_from, t_enter = L_cmd.copy(), now
+                s = float(unit_profile(np.array([(now - t_enter) / self.fade_s]))[0, 0]) if self.fade_s > 0 else 1.0
+                target = fade_from + s * (ref[0] - fade_from)
+                # last guard: no set-point step beyond the speed limit (a glitch never becomes a jump)
+                L_cmd = prev + np.clip(target - prev, -self.v_max * T, self.v_max * T)
+                v_cmd = (L_cmd - prev) / T
+            elif mode is Mode.RAMP_NEUTRAL:
+                L_cmd, v_cmd = ramp_step(L_cmd, v_cmd, self.home, self.v_max, self.a_max, T)
+            elif mode is Mode.HOLD_POSITION:
+                v_cmd = np.zeros(3)
+            else:  # QUICK_STOP, DISABLED: the drives stop themselves; the command follows the legs
+                L_cmd, v_cmd = L_use.copy(), np.zeros(3)
+            mode_prev = mode
+            # ---- 5. outputs
+            word = ("off",) if mode is Mode.DISABLED else (("stop",) if mode is Mode.QUICK_STOP else ("on",))
+            if word != ctrl_word:
+                bus.control(enable=word != ("off",), quick_stop=word == ("stop",))
+                ctrl_word = word
+            cmd_hist.append(L_cmd.copy())
+            if has_cycle:
+                cyc = bus.cycle(L_cmd)
+            else:
+                bus.command(L_cmd)
+            for c, addr in replies:
+                port.reply(addr, {"state": state.value, "mode": mode.value, "mru": verdict, "latched": sup.latched,
+                                  "causes": list(sup.latch_causes)})
+            # ---- 6. record
+            rec.record("legs", now, np.concatenate([L_use, V, F, L_cmd]))
+            work = self.clock() - now
+            k += 1
+            over = 0
+            end = self.clock()
+            if end > t0 + k * T:  # the next deadline has passed: an overrun, skip the ticks missed
+                over = 1
+                overruns += 1
+                miss = int((end - t0) / T) - k + 1
+                skipped += max(miss, 0)
+                k += max(miss, 0)
+                if now - last_overrun_event > 10.0:
+                    rec.event("OVERRUN", f"tick took {work * 1e3:.3g} ms (period {T * 1e3:.3g} ms); {overruns} so far",
+                              t_mono=now, severity="warning")
+                    last_overrun_event = now
+            rec.record("loop", now, (period, work, over, STATE_CODES[state], MODE_CODES[mode]))
+            if n_stat < periods.size:
+                periods[n_stat], works[n_stat] = period, work
+                n_stat += 1
+        # ---- shutdown: stop and disable the drives, record the end
+        now = self.clock()
+        if state in (State.COMPENSATING, State.HOLD, State.HOMING, State.READY):
+            bus.control(enable=True, quick_stop=True)
+        bus.control(enable=False)
+        p = periods[1:n_stat]
+        w = works[:n_stat]
+        q = (lambda a, f: float(np.percentile(a, f)) if a.size else math.nan)
+        self.summary = {
+            "ticks": int(n_stat), "rate_hz": cfg.runtime.rate_hz, "duration_s": now - t0, "overruns": int(overruns),
+            "ticks_skipped": int(skipped), "period_ms": {"p50": q(p, 50) * 1e3, "p99": q(p, 99) * 1e3,
+                                                         "max": float(p.max()) * 1e3 if p.size else math.nan,
+                                                         "min": float(p.min()) * 1e3 if p.size else math.nan},
+            "work_ms": {"p50": q(w, 50) * 1e3, "p99": q(w, 99) * 1e3, "max": float(w.max()) * 1e3 if w.size else math.nan},
+            "state": state.value, "latched": list(sup.latch_causes), "mru": dict(vars(mru.counts)),
+            "telemetry": dict(rec.stats),
+        }
+        rec.event("RUNTIME_END", f"runtime ended in {state.value}", t_mono=now, summary=self.summary)
+        gc.unfreeze()
+        return self.summary
+
+
+def scenario_mru_samples(scenario, duration_s: float) -> tuple[list, dict]:
+    """The MRU samples the main job's MRU delivers for a scenario (``helideck sim-mru --scenario``): the
+    same record, fade and MRU model as ``helideck simulate``, so a loopback run sees what the offline
+    run saw. Returns the samples and what regenerates the truth (``studies.simulate.scenario_mru``)."""
+    from helideck.io.mru_codecs import attitude_samples
+    from helideck.studies.simulate import prepare, scenario_mru
+
+    pp = prepare(scenario)
+    rec, k, base, mru, _ = scenario_mru(pp, float(duration_s) + 1.0)
+    out = [s for s in attitude_samples(mru) if s.t_s < duration_s]
+    return out, {"scenario": scenario.name, "froude_scale": k}

@@ -1,0 +1,239 @@
+"""Hardware in the loop on 127.0.0.1 (issue 9 acceptance): ``helideck sim-mru`` + ``helideck sim-drives``
++ ``helideck run`` as separate processes, against the offline ``helideck simulate`` of the same scenario;
+and the runtime killed with ``kill -9``: the drives stop on their own watchdog, and on restart nothing
+moves until an explicit reset and start."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import tomli_w
+
+from helideck.io.drives import DriveBus
+from runtime_harness import free_port, send_command
+
+EXE = str(Path(sys.executable).with_name("helideck"))
+DURATION = 40.0
+WINDOW = (14.0, 38.0)  # after the fades (base 2 s, compensation 4 s) and the washout's start
+
+
+def _scenario(tmp_path: Path) -> Path:
+    """The main job's default scenario, 40 s, without the touchdown (at 600 s), the compensation faded in
+    over 4 s: written as a scenario file that both the offline job and the loopback peers read."""
+    from helideck.studies.scenario import load_shipped_scenario
+
+    d = load_shipped_scenario("default").to_dict()
+    d.pop("touchdown", None)
+    d["run"]["duration_s"] = DURATION
+    d["compensation"]["ramp_s"] = 4.0
+    d["name"] = "e2e"
+
+    def drop(x):
+        return {k: drop(v) if isinstance(v, dict) else v for k, v in x.items() if v is not None}
+
+    p = tmp_path / "e2e.toml"
+    p.write_text(tomli_w.dumps(drop(d)))
+    return p
+
+
+def _runtime_config(tmp_path, scenario, mru_port, drives_port, control_port, *, commands=("HOME", "START"),
+                    duration=0.0, folder="rec") -> Path:
+    cfg = {"runtime": {"rate_hz": 200.0, "scenario": str(scenario), "commands": list(commands),
+                       "control_port": control_port, "duration_s": duration},
+           "mru": {"url": f"udp://127.0.0.1:{mru_port}"},
+           "drives": {"url": f"modbus://127.0.0.1:{drives_port}", "watchdog_ms": 100, "timeout_ms": 20.0},
+           "record": {"folder": str(tmp_path / folder)}}
+    p = tmp_path / "runtime.toml"
+    p.write_text(tomli_w.dumps(cfg))
+    return p
+
+
+def _wait_line(proc, text: str, timeout_s: float) -> None:
+    t0 = time.monotonic()
+    for line in proc.stderr:
+        if text in line:
+            return
+        if time.monotonic() - t0 > timeout_s:
+            break
+    raise AssertionError(f"no '{text}' from {proc.args[:2]}")
+
+
+def _wait_state(port: int, state: str, timeout_s: float) -> dict:
+    t0 = time.monotonic()
+    last = None
+    while time.monotonic() - t0 < timeout_s:
+        try:
+            last = send_command(port, "STATUS", timeout_s=0.5)
+            if last["state"] == state:
+                return last
+        except (OSError, ValueError):
+            pass
+        time.sleep(0.1)
+    raise AssertionError(f"runtime state {last}, expected {state}")
+
+
+def _top_residual(rec, sc_path, t0_mono):
+    """Top roll, pitch [deg] in the world from the true (faded) base motion and the measured legs."""
+    from scipy.interpolate import CubicSpline
+
+    from helideck.io.runtime import _rot, _rpy, _scenario as load
+    from helideck.kinematics.exact import ExactKinematics
+    from helideck.io.runtime import scenario_mru_samples
+    from helideck.studies.simulate import prepare, scenario_mru
+
+    sc = load(str(sc_path))
+    pp = prepare(sc)
+    drec, _, base, _, _ = scenario_mru(pp, DURATION + 1.0)
+    first = scenario_mru_samples(sc, DURATION)[0][0].t_s  # stream_udp sends the first sample at t0_mono
+    L = rec.channels["legs"]
+    tau = L["t"] - t0_mono + first
+    keep = (tau >= WINDOW[0]) & (tau < WINDOW[1])
+    kin = ExactKinematics(pp.design)
+    fk = kin.fk_batch(np.column_stack([L["L1"], L["L2"], L["L3"]])[keep], check_stroke=False)
+    b = CubicSpline(drec.t, base, axis=0)(tau[keep])
+    out = np.array([_rpy(_rot(*b[i, 3:6]) @ _rot(*fk.pose[i, 3:6]))[:2] for i in range(b.shape[0])])
+    return np.degrees(out), np.degrees(b[:, 3:5])
+
+
+@pytest.fixture
+def peers():
+    procs = []
+
+    def start(*args):
+        p = subprocess.Popen([EXE, *args], stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        procs.append(p)
+        return p
+
+    yield start
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGTERM)
+            try:
+                p.wait(10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
+def test_loopback_compensates_like_the_offline_simulation(tmp_path, peers):
+    from helideck.io.recorder import open_recording
+    from helideck.studies.scenario import scenario_from_mapping
+    from helideck.studies.simulate import run_simulation
+    import tomllib
+
+    sc_path = _scenario(tmp_path)
+    mru_port, drives_port, control_port = free_port(), free_port(), free_port()
+    sd = peers("sim-drives", "--port", str(drives_port), "--scenario", str(sc_path), "--duration", "120")
+    _wait_line(sd, "listening", 120)
+    cfg = _runtime_config(tmp_path, sc_path, mru_port, drives_port, control_port, duration=DURATION + 6)
+    rt = peers("run", "--config", str(cfg), "--json")
+    _wait_state(control_port, "READY", 60)
+    mru = peers("sim-mru", "--port", str(mru_port), "--scenario", str(sc_path), "--duration", str(DURATION), "--json")
+    out, err = mru.communicate(timeout=DURATION + 60)
+    t0_mono = json.loads(out)["t0_mono"]
+    out, err = rt.communicate(timeout=60)
+    assert rt.returncode == 0, err[-2000:]
+    summary = json.loads(out)
+    rec = open_recording(tmp_path / "rec")
+    top, ship = _top_residual(rec, sc_path, t0_mono)
+
+    # the offline main job on the same scenario (MuJoCo virtual prototype, batch compensation)
+    sc = scenario_from_mapping(tomllib.loads(sc_path.read_text()))
+    res = run_simulation(sc)
+    m = (res.t >= WINDOW[0]) & (res.t < WINDOW[1])
+    off = np.degrees(res.run.pose[m][:, 3:5])
+    ship_off = np.degrees(res.base_pose_W[m][:, 3:5])
+    s_rt, s_off = top.std(axis=0), off.std(axis=0)
+    print(f"\nloopback top roll/pitch std {s_rt} deg, offline {s_off} deg; ship {ship.std(axis=0)} / "
+          f"{ship_off.std(axis=0)}; loop {summary['period_ms']}, overruns {summary['overruns']}")
+    # the same sea reached both: the uncompensated base motion agrees
+    assert np.allclose(ship.std(axis=0), ship_off.std(axis=0), rtol=0.03)
+    # both compensate: the top moves a small fraction of the ship
+    assert np.all(s_rt < 0.25 * ship.std(axis=0)) and np.all(s_off < 0.25 * ship_off.std(axis=0))
+    # and by about as much: within 50 % or 0.1 deg of each other (the runtime runs the causal pipeline
+    # at 200 Hz through a fieldbus and position-mode drives; the offline job the batch pipeline at 1 kHz
+    # into its PID)
+    assert np.all(np.abs(s_rt - s_off) <= np.maximum(0.5 * s_off, 0.1)), (s_rt, s_off)
+    # compensating throughout: no stop, and HOLD only once the stream has ended
+    ev = rec.events
+    stops = [(e["code"], round(e["t_mono"] - t0_mono, 3), e.get("text")) for e in ev
+             if e.get("severity") in ("stop", "fault", "warning")]
+    assert not [s for s in stops if s[0].startswith(("LIMIT", "STOP", "COMM", "DRIVE"))], stops
+    lost = [e["t_mono"] for e in ev if e["code"] == "MRU_LOST"]
+    assert all(t > t0_mono + DURATION - 0.5 for t in lost)
+    assert max(abs(top).max(axis=0)) < 2.5 * max(abs(off).max(axis=0)) + 0.2
+
+
+def test_kill_9_drives_stop_on_their_watchdog_and_nothing_restarts_without_reset(tmp_path, peers):
+    from helideck.io.recorder import open_recording
+    from helideck.studies.scenario import load_shipped_scenario
+
+    mru_port, drives_port, control_port = free_port(), free_port(), free_port()
+    home = 1.25  # the drives start wherever; the runtime homes them
+    from helideck.io.runtime import _scenario as load
+    from helideck.kinematics.exact import ExactKinematics
+    from helideck.studies.simulate import prepare
+
+    home = float(ExactKinematics(prepare(load_shipped_scenario("default")).design).home().lengths[0])
+    sd = peers("sim-drives", "--port", str(drives_port), "--duration", "120", "--initial", f"{home:.6f}",
+               "--v-max", "1.0", "--a-max", "30")
+    _wait_line(sd, "listening", 60)
+    cfg = _runtime_config(tmp_path, "default", mru_port, drives_port, control_port)
+    peers("sim-mru", "--port", str(mru_port), "--duration", "60", "--scenario", "default")
+    rt = peers("run", "--config", str(cfg))
+    _wait_state(control_port, "COMPENSATING", 60)
+    time.sleep(2.0)
+    os.kill(rt.pid, signal.SIGKILL)
+    t_kill = time.monotonic()
+    rt.wait(5)
+    bus = DriveBus("127.0.0.1", drives_port, timeout_s=0.2)  # reads only: no heartbeat, no commands
+    assert bus.connect()
+    time.sleep(0.6)
+    st = [s for _, s in bus.read()]
+    assert all(s.fault_code == "WATCHDOG_EXPIRED" and s.watchdog_expired and not s.enabled for s in st), st
+    p0 = np.array([s.position_m for s in st])
+    assert np.all(np.abs([s.velocity_m_s for s in st]) < 1e-6)
+
+    # the recording survived: every event up to the kill, telemetry within 1 s of it
+    rec = open_recording(tmp_path / "rec")
+    seq = [e["seq"] for e in rec.events]
+    assert seq == list(range(seq[0], seq[0] + len(seq)))
+    assert "START" in [e["code"] for e in rec.events]
+    assert t_kill - rec.channels["legs"]["t"].max() < 1.0
+
+    # restart with the same unattended start: nothing moves
+    rt2 = peers("run", "--config", str(cfg))
+    _wait_state(control_port, "OFF", 60)
+    time.sleep(2.0)
+    st2 = [s for _, s in bus.read()]
+    assert np.allclose([s.position_m for s in st2], p0, atol=1e-6) and not any(s.enabled for s in st2)
+    assert send_command(control_port, "START")["state"] == "OFF"  # START outside READY: ignored
+    assert send_command(control_port, "HOME")["state"] == "OFF"  # refused: the drives are faulted
+    time.sleep(0.5)
+    assert np.allclose([s.position_m for s, in [(x,) for _, x in bus.read()]], p0, atol=1e-6)
+    # the operator's reset, home and start
+    send_command(control_port, "RESET")
+    time.sleep(1.0)
+    send_command(control_port, "HOME")
+    _wait_state(control_port, "READY", 20)
+    send_command(control_port, "START")
+    _wait_state(control_port, "COMPENSATING", 10)
+    rt2.send_signal(signal.SIGTERM)
+    rt2.wait(20)
+    bus.close()
+    ev = open_recording(tmp_path / "rec").events
+    c = [e["code"] for e in ev]
+    assert "AUTO_START_CANCELLED" in c and "HOME_REFUSED" in c
+    i_reset = next(i for i, e in enumerate(ev) if e["code"] == "COMMAND" and e.get("command") == "RESET")
+    i_start = max(i for i, e in enumerate(ev) if e["code"] == "START")
+    assert c.index("AUTO_START_CANCELLED") < i_reset < i_start
+    seq = [e["seq"] for e in ev]
+    assert seq == list(range(seq[0], seq[0] + len(seq)))  # gap-free across the kill and the restart
