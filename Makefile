@@ -34,6 +34,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/bench_operability.py
 	$(PY) benchmarks/bench_campaign.py
 	$(PY) benchmarks/bench_optimise.py
+	$(PY) benchmarks/bench_runtime_timing.py
 
 clean:
 	rm -rf $(VENV) $(OUT) build src/*.egg-info

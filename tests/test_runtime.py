@@ -49,10 +49,10 @@ def test_rotation_helpers_match_the_library():
 def test_mru_fault_holds_then_ramps_to_neutral_and_recovers(tmp_path, fault):
     """A 1.5 s MRU fault while compensating: HOLD at once, the legs ramp to neutral within the speed and
     acceleration limits after hold_s, and compensation resumes recover_s after the MRU is good again."""
-    win = (4.0, 5.5)
+    win = (3.0, 4.5)
     plan = FaultPlan(**{fault: (win,)}) if fault != "out_of_range" else FaultPlan()
     hook = out_of_range(win) if fault == "out_of_range" else None
-    rig = Rig(tmp_path, plan=plan, samples_hook=hook, duration_s=9.0).start()
+    rig = Rig(tmp_path, plan=plan, samples_hook=hook, duration_s=6.5).start()
     rig.join()
     rec = rig.recording()
     c = codes(rec)
@@ -86,7 +86,7 @@ def test_mru_fault_holds_then_ramps_to_neutral_and_recovers(tmp_path, fault):
 
 def test_udp_loss_reordering_duplication_keep_compensating(tmp_path):
     plan = FaultPlan(drop=0.15, duplicate=0.1, reorder=0.1, seed=3)
-    rig = Rig(tmp_path, plan=plan, duration_s=10.0).start()
+    rig = Rig(tmp_path, plan=plan, duration_s=8.5).start()
     rig.join()
     rec = rig.recording()
     c = codes(rec)
@@ -94,8 +94,8 @@ def test_udp_loss_reordering_duplication_keep_compensating(tmp_path):
     assert rig.summary["state"] == "COMPENSATING", [(e["code"], e.get("text")) for e in rec.events][-8:]
     t_start = _t_of(rec, "START")[0]
     # compensation works through the faults: the deck moves a fraction of the ship (after the fade)
-    deck = _deck_std(rec, t_start + 3.0, t_start + 8.0)
-    ship = _ship_std(rec, t_start + 3.0, t_start + 8.0)
+    deck = _deck_std(rec, t_start + 2.5, t_start + 8.0)
+    ship = _ship_std(rec, t_start + 2.5, t_start + 8.0)
     assert deck[0] < 0.35 * ship[0] and deck[1] < 0.5 * ship[1], (deck, ship)
     # a reordered (older) sample never becomes a set-point jump
     L = rec.channels["legs"]
@@ -330,3 +330,85 @@ def test_cli_refuses_a_config_without_watchdog_in_one_line(tmp_path):
     lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and "drives.watchdog_ms = 0 is invalid" in lines[0] and "Traceback" not in r.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_the_shipped_example_config_is_valid():
+    from pathlib import Path
+
+    from helideck.io.runtime import load_runtime_config
+
+    cfg = load_runtime_config(Path(__file__).parents[1] / "examples" / "runtime-loopback.toml")
+    assert cfg.drives.watchdog_ms == 100 and cfg.runtime.rate_hz == 200.0 and cfg.scenario.name == "default"
+
+
+def test_runtime_over_serial_mru_and_the_la23_board(tmp_path):
+    """The lab prototype's chain: TSS1 over a serial line (a pseudo-terminal) and the LA23 board's ASCII
+    protocol (``SimLa23`` on another one); the runtime homes, compensates (within the LA23's 5 mm/s),
+    and a STOP latches the board's own quick stop."""
+    import os
+    import threading
+
+    from helideck.io.la23_ascii import SimLa23
+    from helideck.io.mru_udp import encode_stream
+    from helideck.io.runtime import Runtime, _scenario, scenario_mru_samples
+
+    board = SimLa23()
+    dev = board.start()
+    master, slave = os.openpty()
+    cfg = runtime_config_from_mapping(config(
+        tmp_path, runtime={"rate_hz": 50.0, "scenario": "lab-prototype", "fade_s": 1.0},
+        mru={"url": f"serial://{os.ttyname(slave)}?baud=19200"},
+        drives={"url": f"ascii://{dev}", "watchdog_ms": 200, "timeout_ms": 50.0}))
+    rt = Runtime(cfg)
+    samples, _ = scenario_mru_samples(_scenario("lab-prototype"), 12.0)
+    sched = encode_stream(samples, "tss1")
+    stop = threading.Event()
+
+    def feed():
+        t0 = time.monotonic()
+        for t, data in sched:
+            if stop.is_set():
+                return
+            d = t0 + t - sched[0][0] - time.monotonic()
+            if d > 0:
+                time.sleep(d)
+            os.write(master, data)
+
+    th = threading.Thread(target=feed, daemon=True)
+    th.start()
+    out = {}
+    rth = threading.Thread(target=lambda: out.update(rt.run(9.0)), daemon=True)
+    rth.start()
+    t0 = time.monotonic()
+    while rt.sup.state.value != "COMPENSATING" and time.monotonic() - t0 < 8:
+        time.sleep(0.02)
+    assert rt.sup.state.value == "COMPENSATING"
+    time.sleep(4.0)
+    snap0 = board.snapshot()
+    rt.command("STOP")
+    time.sleep(0.5)
+    snap1 = board.snapshot()
+    rth.join(20)
+    stop.set()
+    board.stop()
+    os.close(master)
+    os.close(slave)
+    rec = open_rec(cfg)
+    c = codes(rec)
+    assert "START" in c and "STOP" in c and out["latched"] == ["STOP"]
+    L = rec.channels["legs"]
+    lo, hi = rt.design.limits.leg_min_m, rt.design.limits.leg_max_m
+    assert np.all((L["L1"] > lo) & (L["L1"] < hi))  # leg lengths (origin + stroke), not strokes
+    moved = np.ptp(np.column_stack([L["L1"], L["L2"], L["L3"]]), axis=0)
+    assert np.max(moved) > 2e-3  # the LA23s compensated a little (5 mm/s)
+    assert np.max(np.abs(np.column_stack([L["v1"], L["v2"], L["v3"]]))) <= 5.2e-3
+    m = rec.channels["mru"]
+    assert np.all(m["status"] == 0) and m["t"].size > 300  # the serial MRU delivered, all valid
+    assert np.all(snap0["enabled"])  # compensating: the board's axes enabled ...
+    assert not np.any(snap1["enabled"]) and np.all(snap1["volts"] == 0)  # ... STOP: the board's own stop
+
+
+def open_rec(cfg):
+    from helideck.io.recorder import open_recording
+
+    return open_recording(cfg.record.folder)

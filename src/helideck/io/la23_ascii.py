@@ -779,9 +779,17 @@ class AsciiDriveBus:
             raise ParameterError("volts", volts, f"within +-{MV_MAX * 1e-3:g} V")
         return isinstance(self._transact(encode_command("U", int(axis) + 1, int(round(volts * 1e3)))), Ack)
 
+    def cycle(self, positions_m) -> list[tuple[bool, DriveState | None]]:
+        """The runtime's cyclic exchange: the set-points (``P``, as :meth:`command`) and the state from
+        its reply, one line each way per tick (at 115200 baud a reply takes ~5 ms on the wire)."""
+        self.command(positions_m)
+        return self._states(self.last_reply)
+
     def read(self) -> list[tuple[bool, DriveState | None]]:
         """Query (``Q``, also a heartbeat): per axis ``(comm_ok, DriveState)``."""
-        r = self._transact(encode_command("Q"))
+        return self._states(self._transact(encode_command("Q")))
+
+    def _states(self, r) -> list[tuple[bool, DriveState | None]]:
         if not isinstance(r, Ack):
             return [(False, None)] * self.n_axes
         out = []

@@ -380,7 +380,13 @@ class Runtime:
         # the MRU's heave error for a heave of 1 m x scale (the tracker's noise level; the main job takes
         # the record's amplitude, unknown here before the samples arrive)
         sigma = max(m.heave_noise_m * k, m.heave_noise_frac * k)
-        self.comp = OnlineCompensator(self.kin, compensation_spec_for(cfg.scenario, self.actuator, sigma), cfg.mru.rate_hz)
+        spec = compensation_spec_for(cfg.scenario, self.actuator, sigma)
+        # the loop's own delay is known: a set-point reaches the legs about two ticks after the samples it
+        # came from (one tick of fieldbus exchange, one of the drives' interpolation); predict that far ahead
+        import dataclasses
+
+        spec = dataclasses.replace(spec, lead_s=min(1.0, spec.lead_s + 2.0 / cfg.runtime.rate_hz))
+        self.comp = OnlineCompensator(self.kin, spec, cfg.mru.rate_hz)
         self._cond_home = _cond(self.kin, self.kin.home().pose)
         self.T = 1.0 / cfg.runtime.rate_hz
         self._mru, self._drives, self._rec = mru, drives, recorder
