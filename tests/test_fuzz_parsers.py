@@ -444,8 +444,10 @@ def test_atheris_campaigns_1e5_runs(tmp_path):
     """One libFuzzer campaign per parser, 1e5 runs each, seed 1, in three concurrent subprocesses: each
     exits 0 having done all its runs (a violated invariant or a foreign exception would be a crash)."""
     root = Path(__file__).resolve().parents[1]
+    # -rss_limit_mb: the interpreter with numpy, numba and the codecs already holds ~2.8 GB of address
+    # space under some loads, above libFuzzer's 2 GB default (an OOM of the harness, not a finding)
     procs = {t: subprocess.Popen([sys.executable, "tests/fuzz_targets.py", t, "-runs=100000", "-seed=1",
-                                  f"-artifact_prefix={tmp_path}/{t}-"], cwd=root, stdout=subprocess.PIPE,
+                                  "-rss_limit_mb=8192", f"-artifact_prefix={tmp_path}/{t}-"], cwd=root, stdout=subprocess.PIPE,
                                  stderr=subprocess.STDOUT, text=True)
              for t in ft.TARGETS}
     try:

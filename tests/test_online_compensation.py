@@ -110,3 +110,16 @@ def test_online_estimates_jerk_and_goes_stale():
         OnlineCompensator(KIN, spec, 50.0, jerk_std=(1, 2, 3))
     with pytest.raises(ParameterError, match="MRU samples"):
         OnlineCompensator(KIN, spec, 50.0).node(0.0)
+
+
+def test_rpy_to_matrix_written_out_equals_the_product_and_scipy():
+    """The written-out rpy_to_matrix (runtime speed) against rotx @ roty @ rotz and scipy's intrinsic XYZ."""
+    from scipy.spatial.transform import Rotation
+
+    from helideck.kinematics.rotations import rotx, roty, rotz, rpy_to_matrix
+
+    a = np.random.default_rng(5).uniform(-3.0, 3.0, (500, 3))
+    R = rpy_to_matrix(a[:, 0], a[:, 1], a[:, 2])
+    assert np.abs(R - rotx(a[:, 0]) @ roty(a[:, 1]) @ rotz(a[:, 2])).max() < 1e-14
+    assert np.abs(R - Rotation.from_euler("XYZ", a).as_matrix()).max() < 1e-14
+    assert rpy_to_matrix(0.1, 0.2).shape == (3, 3)

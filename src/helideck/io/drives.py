@@ -310,10 +310,15 @@ class SimDrives:
             tgt = np.clip(self.target, self.lo, self.hi)
             if np.any(self._stopping):  # a stop: time-optimal braking to the stop point
                 p, v = ramp_step(self.pos, self.vel, tgt, self.v_max, self.a_max, self.dt)
-            else:  # cyclic synchronous position: follow each set-point within 5 ms, v and a limited
-                v = np.clip(np.clip((tgt - self.pos) / max(0.005, self.dt), -self.v_max, self.v_max),
-                            self.vel - self.a_max * self.dt, self.vel + self.a_max * self.dt)
+            else:  # cyclic synchronous position: follow each set-point within 5 ms, v and a limited, and
+                # never faster than braking at a_max allows (no overshoot of a set-point that stops)
+                e = tgt - self.pos
+                v_des = np.sign(e) * np.minimum(np.minimum(np.abs(e) / max(0.005, self.dt), self.v_max),
+                                                np.sqrt(2.0 * self.a_max * np.abs(e)))
+                v = np.clip(v_des, self.vel - self.a_max * self.dt, self.vel + self.a_max * self.dt)
                 p = self.pos + 0.5 * (self.vel + v) * self.dt
+                land = (np.abs(e) < 1e-6) & (np.abs(v) < self.a_max * self.dt)
+                p, v = np.where(land, tgt, p), np.where(land, 0.0, v)
             self.pos, self.vel = p, v
         else:  # the drives' generator, position loop, actuators and platform (the project's models)
             pl = self.plant

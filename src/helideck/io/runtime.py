@@ -56,6 +56,7 @@ __all__ = ["RuntimeConfig", "load_runtime_config", "runtime_config_from_mapping"
 
 STATE_CODES = {s: i for i, s in enumerate(State)}
 MODE_CODES = {m: i for i, m in enumerate(Mode)}
+LEAD_TICKS = 0.0  # extra prediction horizon in ticks (see docs/runtime.md: 2 ticks made the loopback residual worse)
 VERDICT_CODES = {"VALID": 0, "INVALID": 1, "OUT_OF_RANGE": 2, "FROZEN": 3, "STALE": 4}
 
 
@@ -385,7 +386,7 @@ class Runtime:
         # came from (one tick of fieldbus exchange, one of the drives' interpolation); predict that far ahead
         import dataclasses
 
-        spec = dataclasses.replace(spec, lead_s=min(1.0, spec.lead_s + 2.0 / cfg.runtime.rate_hz))
+        spec = dataclasses.replace(spec, lead_s=min(1.0, spec.lead_s + LEAD_TICKS / cfg.runtime.rate_hz))
         self.comp = OnlineCompensator(self.kin, spec, cfg.mru.rate_hz)
         self._cond_home = _cond(self.kin, self.kin.home().pose)
         self.T = 1.0 / cfg.runtime.rate_hz

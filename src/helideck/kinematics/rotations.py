@@ -42,7 +42,20 @@ def rotz(a: ArrayLike) -> np.ndarray:
 def rpy_to_matrix(alpha: ArrayLike, beta: ArrayLike, gamma: ArrayLike = 0.0) -> np.ndarray:
     """``R = Rx(alpha) Ry(beta) Rz(gamma)``, eq. (4.9)."""
     alpha, beta, gamma = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (alpha, beta, gamma)))
-    return rotx(alpha) @ roty(beta) @ rotz(gamma)
+    # the product written out (equal to rotx(a) @ roty(b) @ rotz(g), tests/test_rotations.py): one
+    # allocation instead of three stacked matrices and two products; the runtime calls it on single rows
+    ca, sa, cb, sb, cg, sg = np.cos(alpha), np.sin(alpha), np.cos(beta), np.sin(beta), np.cos(gamma), np.sin(gamma)
+    R = np.empty(alpha.shape + (3, 3))
+    R[..., 0, 0] = cb * cg
+    R[..., 0, 1] = -cb * sg
+    R[..., 0, 2] = sb
+    R[..., 1, 0] = ca * sg + sa * sb * cg
+    R[..., 1, 1] = ca * cg - sa * sb * sg
+    R[..., 1, 2] = -sa * cb
+    R[..., 2, 0] = sa * sg - ca * sb * cg
+    R[..., 2, 1] = sa * cg + ca * sb * sg
+    R[..., 2, 2] = ca * cb
+    return R
 
 
 def matrix_to_rpy(R: ArrayLike) -> np.ndarray:
