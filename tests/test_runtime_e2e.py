@@ -46,8 +46,8 @@ def _scenario(tmp_path: Path) -> Path:
 
 
 def _runtime_config(tmp_path, scenario, mru_port, drives_port, control_port, *, commands=("HOME", "START"),
-                    duration=0.0, folder="rec") -> Path:
-    cfg = {"runtime": {"rate_hz": 200.0, "scenario": str(scenario), "commands": list(commands),
+                    duration=0.0, folder="rec", rate_hz=200.0) -> Path:
+    cfg = {"runtime": {"rate_hz": rate_hz, "scenario": str(scenario), "commands": list(commands),
                        "control_port": control_port, "duration_s": duration},
            "mru": {"url": f"udp://127.0.0.1:{mru_port}"},
            "drives": {"url": f"modbus://127.0.0.1:{drives_port}", "watchdog_ms": 100, "timeout_ms": 20.0},
@@ -101,7 +101,8 @@ def _top_residual(rec, sc_path, t0_mono):
     fk = kin.fk_batch(np.column_stack([L["L1"], L["L2"], L["L3"]])[keep], check_stroke=False)
     b = CubicSpline(drec.t, base, axis=0)(tau[keep])
     out = np.array([_rpy(_rot(*b[i, 3:6]) @ _rot(*fk.pose[i, 3:6]))[:2] for i in range(b.shape[0])])
-    return np.degrees(out), np.degrees(b[:, 3:5])
+    rate = CubicSpline(drec.t, base, axis=0)(tau[keep], 1)[:, 3:5]
+    return np.degrees(out), np.degrees(b[:, 3:5]), np.degrees(rate)
 
 
 @pytest.fixture
@@ -133,7 +134,10 @@ def test_loopback_compensates_like_the_offline_simulation(tmp_path, peers):
     mru_port, drives_port, control_port = free_port(), free_port(), free_port()
     sd = peers("sim-drives", "--port", str(drives_port), "--scenario", str(sc_path), "--duration", "120")
     _wait_line(sd, "listening", 120)
-    cfg = _runtime_config(tmp_path, sc_path, mru_port, drives_port, control_port, duration=DURATION + 6)
+    # 100 Hz: three processes share the 2 cores of the CI machine, and at 200 Hz the runtime overran on
+    # 37-500 of ~9200 ticks from run to run (the residual with them, 0.06-0.18 deg); at 100 Hz the loop
+    # has the slack to hold its period, so the comparison measures the runtime, not the load
+    cfg = _runtime_config(tmp_path, sc_path, mru_port, drives_port, control_port, duration=DURATION + 6, rate_hz=100.0)
     rt = peers("run", "--config", str(cfg), "--json")
     _wait_state(control_port, "READY", 60)
     mru = peers("sim-mru", "--port", str(mru_port), "--scenario", str(sc_path), "--duration", str(DURATION), "--json")
@@ -143,7 +147,7 @@ def test_loopback_compensates_like_the_offline_simulation(tmp_path, peers):
     assert rt.returncode == 0, err[-2000:]
     summary = json.loads(out)
     rec = open_recording(tmp_path / "rec")
-    top, ship = _top_residual(rec, sc_path, t0_mono)
+    top, ship, ship_rate = _top_residual(rec, sc_path, t0_mono)
 
     # the offline main job on the same scenario (MuJoCo virtual prototype, batch compensation)
     sc = scenario_from_mapping(tomllib.loads(sc_path.read_text()))
@@ -158,10 +162,15 @@ def test_loopback_compensates_like_the_offline_simulation(tmp_path, peers):
     assert np.allclose(ship.std(axis=0), ship_off.std(axis=0), rtol=0.03)
     # both compensate: the top moves a small fraction of the ship
     assert np.all(s_rt < 0.25 * ship.std(axis=0)) and np.all(s_off < 0.25 * ship_off.std(axis=0))
-    # and by about as much: within 50 % or 0.1 deg of each other (the runtime runs the causal pipeline
-    # at 200 Hz through a fieldbus and position-mode drives; the offline job the batch pipeline at 1 kHz
-    # into its PID)
-    assert np.all(np.abs(s_rt - s_off) <= np.maximum(0.5 * s_off, 0.1)), (s_rt, s_off)
+    # and by about as much. The runtime's set-points reach the legs later than the offline job's: the
+    # sample waits for the next tick (<= 1), the command for the cyclic exchange (1), the drive for its
+    # own 5 ms cycle and interpolates over the last interval (1): d ~ 3 ticks + 5 ms. A delay d adds a
+    # residual of about std(ship rate) x d on top of the offline one. Allowed: twice that.
+    d = 3.0 / 100.0 + 0.005
+    bound = s_off + 2.0 * ship_rate.std(axis=0) * d
+    print(f"bound {bound} deg (ship rate std {ship_rate.std(axis=0)} deg/s)")
+    assert np.all(s_rt <= bound), (s_rt, bound)
+    assert np.all(s_rt >= 0.5 * s_off)  # not better than the non-causal offline job by a margin
     # compensating throughout: no stop, and HOLD only once the stream has ended
     ev = rec.events
     stops = [(e["code"], round(e["t_mono"] - t0_mono, 3), e.get("text")) for e in ev
