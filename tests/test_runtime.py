@@ -7,7 +7,6 @@ stops them. The drives here are the fast rate-limited servos of ``SimDrives``; t
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np

@@ -6,7 +6,6 @@ moves until an explicit reset and start."""
 from __future__ import annotations
 
 import json
-import math
 import os
 import signal
 import subprocess
@@ -186,8 +185,6 @@ def test_kill_9_drives_stop_on_their_watchdog_and_nothing_restarts_without_reset
     from helideck.studies.scenario import load_shipped_scenario
 
     mru_port, drives_port, control_port = free_port(), free_port(), free_port()
-    home = 1.25  # the drives start wherever; the runtime homes them
-    from helideck.io.runtime import _scenario as load
     from helideck.kinematics.exact import ExactKinematics
     from helideck.studies.simulate import prepare
 
