@@ -76,6 +76,14 @@ class RuntimeSection(_Strict):
     spin_us: float = Field(0.0, ge=0.0, le=2000.0, description="busy-wait this long before each deadline (sleep precision)")
 
 
+def _check_url(v: str, net: str, device: str, rule: str) -> str:
+    """``net://HOST:PORT`` or ``device:///path`` (a serial device), else the rule as the error."""
+    u = urlparse(v)
+    if (u.scheme == net and u.port is not None and u.hostname) or (u.scheme == device and (u.path or u.netloc)):
+        return v
+    raise ValueError(rule)
+
+
 class MruSection(_Strict):
     url: str = Field("udp://127.0.0.1:5601", description="udp://HOST:PORT or serial:///dev/ttyX?baud=19200")
     format: Literal["tss1", "em3000"] = "tss1"
@@ -88,12 +96,7 @@ class MruSection(_Strict):
     @field_validator("url")
     @classmethod
     def _url(cls, v: str) -> str:
-        u = urlparse(v)
-        if u.scheme == "udp" and u.port is not None and u.hostname:
-            return v
-        if u.scheme == "serial" and (u.path or u.netloc):
-            return v
-        raise ValueError("udp://HOST:PORT or serial:///dev/DEVICE[?baud=N]")
+        return _check_url(v, "udp", "serial", "udp://HOST:PORT or serial:///dev/DEVICE[?baud=N]")
 
 
 class DrivesSection(_Strict):
@@ -104,12 +107,7 @@ class DrivesSection(_Strict):
     @field_validator("url")
     @classmethod
     def _url(cls, v: str) -> str:
-        u = urlparse(v)
-        if u.scheme == "modbus" and u.port is not None and u.hostname:
-            return v
-        if u.scheme == "ascii" and (u.path or u.netloc):
-            return v
-        raise ValueError("modbus://HOST:PORT or ascii:///dev/DEVICE")
+        return _check_url(v, "modbus", "ascii", "modbus://HOST:PORT or ascii:///dev/DEVICE")
 
     @field_validator("watchdog_ms")
     @classmethod
