@@ -5,6 +5,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 OUT    ?= out
+NPROC  ?= $(shell nproc 2>/dev/null || echo 2)
 
 .PHONY: demo reproduce test bench venv clean
 
@@ -23,8 +24,10 @@ demo: $(STAMP)
 reproduce: $(STAMP)
 	$(VENV)/bin/helideck reproduce --out $(OUT)/reproduce
 
+# the tests on every core, then the real-time ones alone (their clocks must not share the CPU with the rest)
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(NPROC) -m "not realtime"
+	$(PY) -m pytest -q -m realtime
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_kinematics.py

@@ -54,3 +54,16 @@ def random_workspace_poses(kin, n, seed=42, stroke=None):
 
 def rad(d):
     return math.radians(d)
+
+
+# Tests that measure time, run control loops or peers in real time, or drive a browser: `make test` runs
+# them alone, after the rest has run on every core (pytest-xdist), so that no other test's load slows
+# their clocks (docs/testing.md)
+REALTIME_MODULES = {"test_runtime", "test_runtime_e2e", "test_drives", "test_mru_udp", "test_mru_serial",
+                    "test_la23_ascii", "test_recorder", "test_console_browser", "test_console", "test_eventlog"}
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if item.path.stem in REALTIME_MODULES:
+            item.add_marker(pytest.mark.realtime)

@@ -61,6 +61,9 @@ def _drive_to(state: State) -> Supervisor:
     sup.step(ok(0.1))
     if state is State.READY:
         return sup
+    if state is State.SETPOINT:
+        sup.step(ok(0.2), [Command.SETPOINT])
+        return sup
     sup.step(ok(0.2), [Command.START])
     if state is State.COMPENSATING:
         return sup
@@ -218,3 +221,54 @@ def test_no_restart_after_a_stop_without_reset_home_start(seq):
             assert not need, (codes, need)
         if s is State.COMPENSATING:
             need = None if not sup.latched else need
+
+
+def test_operator_hold_holds_until_start_and_never_resumes_alone():
+    sup = compensating()
+    s, m, ev = sup.step(ok(1.0), [Command.HOLD])
+    assert s is State.HOLD and m is Mode.HOLD_POSITION and [e.code for e in ev] == ["HOLD"]
+    # long after hold_s, with a good MRU: still holding its position (an MRU hold would ramp to neutral
+    # after hold_s and resume after recover_s)
+    for t in (2.0, 5.0, 30.0):
+        s, m, _ = sup.step(ok(t))
+        assert s is State.HOLD and m is Mode.HOLD_POSITION
+    s, m, _ = sup.step(ok(31.0), [Command.START])
+    assert s is State.COMPENSATING and m is Mode.TRACK
+
+
+def test_mru_hold_still_ramps_and_recovers_alone():
+    sup = compensating()
+    s, m, _ = sup.step(ok(1.0, mru_ok=False))
+    assert s is State.HOLD and m is Mode.HOLD_POSITION
+    s, m, _ = sup.step(ok(1.0 + CFG.hold_s + 0.01, mru_ok=False))
+    assert m is Mode.RAMP_NEUTRAL
+    sup.step(ok(3.0))
+    s, m, _ = sup.step(ok(3.0 + CFG.recover_s + 0.01))
+    assert s is State.COMPENSATING
+
+
+def test_setpoint_from_ready_and_hold_and_home_back():
+    sup = _drive_to(State.READY)
+    s, m, ev = sup.step(ok(1.0), [Command.SETPOINT])
+    assert s is State.SETPOINT and m is Mode.SETPOINT
+    s, m, _ = sup.step(ok(1.1), [Command.SETPOINT])  # a new target: stays in SETPOINT
+    assert s is State.SETPOINT
+    s, m, _ = sup.step(ok(1.2), [Command.HOLD])
+    assert s is State.HOLD and m is Mode.HOLD_POSITION
+    s, m, _ = sup.step(ok(1.3), [Command.SETPOINT])
+    assert s is State.SETPOINT
+    s, m, _ = sup.step(ok(1.4, homed=False), [Command.HOME])
+    assert s is State.HOMING and m is Mode.HOMING
+    s, _, _ = sup.step(ok(1.5, homed=True))
+    assert s is State.READY
+    # a set-point is ignored where it has no meaning
+    for st in (State.OFF, State.COMPENSATING, State.QUICK_STOP):
+        sup = _drive_to(st)
+        s, _, ev = sup.step(ok(2.0), [Command.SETPOINT])
+        assert s is st and [e.code for e in ev] == ["SETPOINT_IGNORED"]
+
+
+def test_limits_are_checked_in_setpoint():
+    sup = _drive_to(State.SETPOINT)
+    s, m, ev = sup.step(ok(1.0, forces=(CFG.force_max_N * 1.01, 0.0, 0.0)))
+    assert s in (State.QUICK_STOP, State.FAULT) and "LIMIT_FORCE" in sup.latch_causes

@@ -683,3 +683,4 @@ from helideck.cli import runtime_cmds as _runtime_cmds  # noqa: E402,F401
 from helideck.cli import log_cmds as _log_cmds  # noqa: E402,F401
 from helideck.cli import serial_cmds as _serial_cmds  # noqa: E402,F401
 from helideck.cli import characterise_cmd as _characterise_cmd  # noqa: E402,F401
+from helideck.cli import console_cmd as _console_cmd  # noqa: E402,F401

@@ -9,7 +9,10 @@ and start; it must never be the only thing between a fault and a moving deck.
 States (:class:`State`)::
 
     OFF --HOME--> HOMING --homed--> READY --START--> COMPENSATING <--> HOLD
-     ^                                                     |             |
+     ^                                 |  ^                |             |
+     |                       SETPOINT  v  | START          |             |
+     |                                SETPOINT ------------+--HOLD-------+
+     |                                                     |             |
      |                                   (limit, comm lost, drive fault, STOP: from any state)
      |                                                     v             v
      +------------- RESET (causes cleared) ------------ QUICK_STOP --stopped--> FAULT (a fault)
@@ -22,6 +25,12 @@ States (:class:`State`)::
   ``hold_s``, then ramp to neutral within the velocity and acceleration limits, :func:`ramp_step`).
   A good MRU for ``recover_s`` returns to COMPENSATING on its own (the operator's START stands until a
   stop).
+* **Operator HOLD** (the console's lease lost, or the operator's HOLD) from COMPENSATING or SETPOINT:
+  HOLD that holds the position until the operator's START (compensation, with its fade-in), SETPOINT
+  or HOME (back to neutral); it never resumes on its own.
+* **SETPOINT** (the engineer's α, β, z target and rest-to-rest duration, the thesis's LabVIEW panel)
+  from READY, SETPOINT or an operator HOLD: the runtime moves along the trajectory and holds the target.
+  HOME from READY, SETPOINT or an operator HOLD returns to neutral (HOMING, then READY).
 * **Drive communication lost** (any axis): QUICK_STOP of all axes, latched, then FAULT.
 * **One actuator faulted**: a coordinated QUICK_STOP of all three, then FAULT.
 * **Limits** on stroke, speed, force, tracking error and singularity margin: crossing a pre-warning
@@ -44,7 +53,7 @@ import numpy as np
 
 from helideck.errors import ParameterError, check_positive
 
-__all__ = ["State", "Command", "Mode", "SupervisorConfig", "Inputs", "Event", "Supervisor", "ramp_step"]
+__all__ = ["State", "Command", "Mode", "MOVING_STATES", "SupervisorConfig", "Inputs", "Event", "Supervisor", "ramp_step"]
 
 
 class State(str, Enum):
@@ -55,6 +64,11 @@ class State(str, Enum):
     HOLD = "HOLD"
     QUICK_STOP = "QUICK_STOP"
     FAULT = "FAULT"
+    SETPOINT = "SETPOINT"  # last: the recorded state codes of older recordings keep their meaning
+
+
+#: states in which the drives may move (limits checked, a stop quick-stops)
+MOVING_STATES = (State.HOMING, State.READY, State.COMPENSATING, State.HOLD, State.SETPOINT)
 
 
 class Command(str, Enum):
@@ -62,6 +76,8 @@ class Command(str, Enum):
     START = "START"
     STOP = "STOP"
     RESET = "RESET"
+    HOLD = "HOLD"
+    SETPOINT = "SETPOINT"
 
 
 class Mode(str, Enum):
@@ -73,6 +89,7 @@ class Mode(str, Enum):
     TRACK = "TRACK"  # follow the compensation reference
     RAMP_NEUTRAL = "RAMP_NEUTRAL"  # ramp to the neutral (home) lengths within the limits
     QUICK_STOP = "QUICK_STOP"  # the drives' quick stop, all axes
+    SETPOINT = "SETPOINT"  # follow the engineer's set-point trajectory
 
 
 @dataclass(frozen=True)
@@ -163,6 +180,7 @@ class Supervisor:
         self._latch: _Latch | None = None
         self._hold_since: float | None = None
         self._mru_good_since: float | None = None
+        self._operator_hold = False
         self._warned: set = set()
 
     # ------------------------------------------------------------------------------------------ helpers
@@ -176,6 +194,8 @@ class Supervisor:
 
     def _go(self, new: State, t: float, code: str, text: str, severity: str, events: list) -> None:
         events.append(Event(t, code, text, self.state.value, new.value, severity))
+        if new is not State.HOLD:
+            self._operator_hold = False
         self.state = new
 
     def _trip(self, t: float, code: str, text: str, events: list, *, fault: bool) -> None:
@@ -227,14 +247,14 @@ class Supervisor:
         if Command.STOP in cmds:
             self._trip(t, "STOP", "operator STOP", events, fault=False)
         # 2. the hard causes, in every state where the drives may move
-        moving_states = (State.HOMING, State.READY, State.COMPENSATING, State.HOLD)
+        moving_states = MOVING_STATES
         if comm_lost and (self.state in moving_states or self.state is State.QUICK_STOP) and "COMM_LOST" not in self.latch_causes:
             axes = [i + 1 for i, v in enumerate(x.comm_ok) if not v]
             self._trip(t, "COMM_LOST", f"drive communication lost (axis {axes}): quick stop of all axes", events, fault=True)
         if faulted and "DRIVE_FAULT" not in self.latch_causes and self.state is not State.OFF:
             self._trip(t, "DRIVE_FAULT", f"drive fault on axis {[i + 1 for i in faulted]}: coordinated stop of all three",
                        events, fault=True)
-        if self.state in (State.COMPENSATING, State.HOLD, State.HOMING, State.READY):
+        if self.state in MOVING_STATES:
             self._limits(x, events)
         # 3. the operator's other commands
         for c in cmds:
@@ -254,6 +274,27 @@ class Supervisor:
                 else:
                     events.append(Event(t, "RESET_IGNORED", "reset outside a stop state: nothing to reset",
                                         self.state.value, self.state.value, "info"))
+            elif c is Command.HOLD:
+                if self.state in (State.COMPENSATING, State.SETPOINT) or (self.state is State.HOLD and not self._operator_hold):
+                    self._operator_hold = True
+                    self._hold_since = t
+                    self._go(State.HOLD, t, "HOLD", "operator hold: the legs hold their position until START, "
+                             "SETPOINT or HOME", "warning", events)
+                else:
+                    events.append(Event(t, "HOLD_IGNORED", f"hold ignored in {self.state.value}", self.state.value,
+                                        self.state.value, "info"))
+            elif c is Command.SETPOINT:
+                if self.state in (State.READY, State.SETPOINT) or (self.state is State.HOLD and self._operator_hold):
+                    self._operator_hold = False
+                    self._go(State.SETPOINT, t, "SETPOINT", "moving to the engineer's set-point", "info", events)
+                else:
+                    events.append(Event(t, "SETPOINT_IGNORED", f"set-point ignored in {self.state.value}"
+                                        + (" (reset first)" if self.latched else " (HOME first)" if self.state is State.OFF else ""),
+                                        self.state.value, self.state.value, "info"))
+            elif c is Command.HOME and (self.state in (State.READY, State.SETPOINT)
+                                        or (self.state is State.HOLD and self._operator_hold)):
+                self._operator_hold = False
+                self._go(State.HOMING, t, "HOME", "homing: back to neutral", "info", events)
             elif c is Command.HOME:
                 if self.state is State.OFF and not self.latched:
                     if comm_lost or faulted:
@@ -265,9 +306,10 @@ class Supervisor:
                     events.append(Event(t, "HOME_IGNORED", f"home ignored in {self.state.value}", self.state.value,
                                         self.state.value, "info"))
             elif c is Command.START:
-                if self.state is State.READY:
+                if self.state in (State.READY, State.SETPOINT) or (self.state is State.HOLD and self._operator_hold):
                     if x.mru_ok:
                         self._mru_good_since = t
+                        self._operator_hold = False
                         self._go(State.COMPENSATING, t, "START", "compensating", "info", events)
                     else:
                         events.append(Event(t, "START_REFUSED", "start refused: no valid MRU", self.state.value,
@@ -282,7 +324,7 @@ class Supervisor:
             self._hold_since = t
             self._mru_good_since = None
             self._go(State.HOLD, t, "MRU_LOST", "MRU stale or invalid: hold, then ramp to neutral", "warning", events)
-        elif self.state is State.HOLD:
+        elif self.state is State.HOLD and not self._operator_hold:
             if x.mru_ok:
                 if self._mru_good_since is None:
                     self._mru_good_since = t
@@ -307,7 +349,11 @@ class Supervisor:
             return Mode.HOLD_POSITION
         if s is State.COMPENSATING:
             return Mode.TRACK
+        if s is State.SETPOINT:
+            return Mode.SETPOINT
         if s is State.HOLD:
+            if self._operator_hold:
+                return Mode.HOLD_POSITION
             return Mode.HOLD_POSITION if (self._hold_since is not None and t - self._hold_since < self.config.hold_s) \
                 else Mode.RAMP_NEUTRAL
         return Mode.QUICK_STOP

@@ -46,8 +46,9 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from helideck.control.compensation import OnlineCompensator
-from helideck.control.supervisor import Command, Inputs, Mode, State, Supervisor, SupervisorConfig, ramp_step
+from helideck.control.supervisor import MOVING_STATES, Command, Inputs, Mode, State, Supervisor, SupervisorConfig, ramp_step
 from helideck.control.trajectory import unit_profile
+from helideck.dynamics.statics import payload_forces
 from helideck.errors import ConfigError, ParameterError
 from helideck.kinematics.exact import ExactKinematics
 
@@ -276,7 +277,7 @@ class _CommandPort:
         self.sock.bind(("127.0.0.1", int(port)))
         self.sock.setblocking(False)
 
-    def poll(self) -> list[tuple[str, Any]]:
+    def poll(self) -> list[tuple[str, Any, dict]]:
         out = []
         while True:
             try:
@@ -284,10 +285,11 @@ class _CommandPort:
             except (BlockingIOError, InterruptedError):
                 return out
             try:
-                cmd = str(json.loads(data.decode("utf-8")).get("cmd", "")).upper()
+                msg = json.loads(data.decode("utf-8"))
+                cmd = str(msg.get("cmd", "")).upper()
             except (ValueError, AttributeError, UnicodeDecodeError):
-                cmd = "?"
-            out.append((cmd, addr))
+                msg, cmd = {}, "?"
+            out.append((cmd, addr, msg))
 
     def reply(self, addr, obj: dict) -> None:
         try:
@@ -393,15 +395,97 @@ class Runtime:
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self.summary: dict = {}
+        #: the latest telemetry (``docs/console.md``'s frame, less what the console adds): replaced whole at
+        #: up to 50 Hz by the loop, read by the console (in-process) or the control port's STATUS
+        self.latest: dict = {}
+        #: the last events, each ``{"seq", "t", "t_run", "code", "text", "severity"}`` (the console's log)
+        self.events: deque = deque(maxlen=200)
+        self._seq = 0
+        self._t0 = math.nan
+        self._L_cmd_now = self.home.copy()
+        g = self.design.geometry
+        self.setpoint_ranges = {
+            "alpha_max_rad": float(lim.roll_max_rad), "beta_max_rad": float(lim.pitch_max_rad),
+            "z_min_m": float(self.z_home - 0.5 * lim.usable_stroke_m), "z_max_m": float(self.z_home + 0.5 * lim.usable_stroke_m),
+            "duration_min_s": 0.2, "duration_max_s": 600.0}
+        self._geometry = {"a_B": np.asarray(g.a_B).tolist(), "b_P": np.asarray(g.b_P).tolist(),
+                          "deck_radius_m": float(g.deck_radius_m), "home_pose": self.kin.home().pose.tolist(),
+                          "leg_min_m": float(lim.leg_min_m), "leg_max_m": float(lim.leg_max_m)}
 
     # ------------------------------------------------------------------------------ operator
-    def command(self, cmd: str) -> None:
-        """Queue an operator command (HOME, START, STOP, RESET) for the next tick; thread-safe."""
+    def command(self, cmd: str, **args) -> None:
+        """Queue an operator command (HOME, START, HOLD, STOP, RESET, or SETPOINT with ``alpha_rad``,
+        ``beta_rad``, ``z_m`` and ``duration_s``) for the next tick; thread-safe. A set-point is checked
+        here (:meth:`check_setpoint`): a bad one raises :class:`ParameterError` and queues nothing."""
         c = str(cmd).upper()
         if c not in {x.value for x in Command}:
             raise ParameterError("command", cmd, "one of " + ", ".join(x.value for x in Command))
+        if c == "SETPOINT":
+            target = self.check_setpoint(**args)
+        elif args:
+            raise ParameterError("arguments", sorted(args), f"none for {c}")
+        else:
+            target = None
         with self._lock:
-            self._queue.append(c)
+            self._queue.append((c, target))
+
+    def check_setpoint(self, alpha_rad=None, beta_rad=None, z_m=None, duration_s=None, **extra) -> tuple:
+        """Check an engineer's set-point (the thesis's LabVIEW panel: α, β, z and the rest-to-rest duration)
+        and return ``(q_target, lengths_target, duration_s)``. Refused with the parameter, its value and the
+        limit: an angle or height out of range, a pose out of the legs' stroke, or a duration so short that
+        the quintic rest-to-rest move (peak speed 1.875 x mean) would ask more than the actuators' speed
+        from the commanded position now."""
+        if extra:
+            raise ParameterError("setpoint", sorted(extra), "only alpha_rad, beta_rad, z_m, duration_s")
+        r = self.setpoint_ranges
+        vals = {}
+        for name, v in (("alpha_rad", alpha_rad), ("beta_rad", beta_rad), ("z_m", z_m), ("duration_s", duration_s)):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
+                raise ParameterError(name, v, "a finite number")
+            vals[name] = float(v)
+        a, b, z, T = vals["alpha_rad"], vals["beta_rad"], vals["z_m"], vals["duration_s"]
+        if abs(a) > r["alpha_max_rad"]:
+            raise ParameterError("alpha_rad", a, f"|alpha| <= {r['alpha_max_rad']:.6g} rad")
+        if abs(b) > r["beta_max_rad"]:
+            raise ParameterError("beta_rad", b, f"|beta| <= {r['beta_max_rad']:.6g} rad")
+        if not r["z_min_m"] <= z <= r["z_max_m"]:
+            raise ParameterError("z_m", z, f"{r['z_min_m']:.6g} <= z <= {r['z_max_m']:.6g} m")
+        if not r["duration_min_s"] <= T <= r["duration_max_s"]:
+            raise ParameterError("duration_s", T, f"{r['duration_min_s']:g} <= duration <= {r['duration_max_s']:g} s")
+        q1 = np.array([z, a, b])
+        ik = self.kin.ik_batch(q1[None])
+        lim = self.design.limits
+        L1 = ik.lengths[0]
+        if ik.status[0] != 0 or not np.all(np.isfinite(L1)) or np.any(L1 < lim.leg_min_m) or np.any(L1 > lim.leg_max_m):
+            raise ParameterError("setpoint", [z, a, b], f"a pose within the legs' stroke [{lim.leg_min_m:.4g}, {lim.leg_max_m:.4g}] m")
+        # the move from the commanded position now: peak leg speed along the quintic (sampled), vs the limit
+        q0 = self._q_of(self._L_cmd_now)
+        u = np.linspace(0.0, 1.0, 41)
+        prof = unit_profile(u)
+        Ls = self.kin.ik_batch(q0 + prof[:, :1] * (q1 - q0)).lengths
+        v_peak = float(np.max(np.abs(np.diff(Ls, axis=0)) / (np.diff(u)[:, None] * T))) if np.all(np.isfinite(Ls)) else math.inf
+        if v_peak > 0.9 * self.v_max:
+            t_min = T * v_peak / (0.9 * self.v_max)
+            raise ParameterError("duration_s", T, f">= {t_min:.3g} s for this move (leg speed {v_peak:.3g} m/s > 90 % of "
+                                 f"the actuators' {self.v_max:.3g} m/s)")
+        return q1, L1.copy(), T
+
+    def _q_of(self, lengths: np.ndarray) -> np.ndarray:
+        """``(z, alpha, beta)`` of the pose the legs' lengths give (forward kinematics)."""
+        fk = self.kin.fk_batch(np.asarray(lengths, float)[None], check_stroke=False)
+        pose = fk.pose[0] if fk.status[0] == 0 else self.kin.home().pose
+        return np.array([pose[2], pose[3], pose[4]])
+
+    def info(self) -> dict:
+        """What a console needs once: the geometry, the set-point's ranges, the rate."""
+        return {"geometry": self._geometry, "limits": dict(self.setpoint_ranges), "rate_hz": self.cfg.runtime.rate_hz,
+                "scenario": self.cfg.scenario.name}
+
+    def _note_event(self, code: str, text: str, kw: dict) -> None:
+        t = kw.get("t_mono", math.nan)
+        self._seq += 1
+        self.events.append({"seq": self._seq, "t": t, "t_run": t - self._t0, "code": code, "text": text,
+                            "severity": kw.get("severity", "info")})
 
     def request_exit(self) -> None:
         """End the loop after the current tick (the drives are then stopped and disabled)."""
@@ -454,10 +538,16 @@ class Runtime:
     def _loop(self, mru, bus, recorder, port, dur: float) -> dict:
         events = _EventWriter(recorder)
 
+        note = self._note_event
+
+        def event_fn(code: str, text: str = "", **kw) -> None:
+            note(code, text, kw)
+            events.event(code, text, **kw)
+
         class _Rec:  # telemetry straight to the recorder (non-blocking), events through the writer thread
             record = staticmethod(recorder.record)
             add_channel = staticmethod(recorder.add_channel)
-            event = staticmethod(events.event)
+            event = staticmethod(event_fn)
 
             @property
             def stats(self):
@@ -507,7 +597,15 @@ class Runtime:
         n_stat = 0
         overruns = skipped = 0
         last_overrun_event = -math.inf
+        sp_q0 = sp_q1 = None
+        sp_t0, sp_T = 0.0, 1.0
+        pose_now = self.kin.home().pose.copy()
+        rpy_deck = (0.0, 0.0, 0.0)
+        mass_est, mass_next, f_unit = math.nan, 0.0, None
+        mru_now = (0.0, 0.0, 0.0)
+        pub_next = 0.0
         t0 = self.clock()
+        self._t0 = t0
         k = 0
         t_prev = None
         state, mode = sup.state, sup.mode(t0)
@@ -536,6 +634,7 @@ class Runtime:
                 if valid:
                     deck_R = _rot(s.roll_rad, s.pitch_rad, 0.0)
                     ship_heave = s.heave_m
+                    mru_now = (s.roll_rad, s.pitch_rad, s.heave_m)
             verdict, _, _ = mru.current(now)
             mru_ok = verdict == "VALID"
             if verdict != mru_verdict_prev:
@@ -569,22 +668,47 @@ class Runtime:
             fk = kin.fk_batch(L_use[None], check_stroke=False)
             if fk.status[0] == 0:
                 pose = fk.pose[0]
+                pose_now = pose
                 rpy = _rpy(deck_R @ _rot(pose[3], pose[4], pose[5]))
-                rec.record("deck", now, (float(rpy[0]), float(rpy[1]),
-                                         float(ship_heave + (deck_R @ pose[:3])[2] - self.z_home)))
+                rpy_deck = (rpy[0], rpy[1], float(ship_heave + (deck_R @ pose[:3])[2] - self.z_home))
+                rec.record("deck", now, rpy_deck)
                 if now >= sing_next:  # 10 Hz: the SVD costs ~0.1 ms
                     cond = _cond(kin, pose)
                     sing_margin = self._cond_home / cond if math.isfinite(cond) and cond > 0 else 0.0
                     sing_next = now + 0.1
+                if now >= mass_next:  # 10 Hz: the mass the legs carry, from statics (an estimate, docs/console.md)
+                    try:
+                        f_unit = payload_forces(self.design.geometry, pose, 1.0).forces_N
+                        m_now = float(f_unit @ F / (f_unit @ f_unit))
+                        mass_est = m_now if not math.isfinite(mass_est) else mass_est + 0.1 * (m_now - mass_est)
+                    except (ParameterError, ArithmeticError, ValueError):
+                        pass
+                    mass_next = now + 0.1
             # ---- operator commands
             cmds = []
+            sp_new = None
             with self._lock:
                 while self._queue:
-                    cmds.append(self._queue.popleft())
-            replies = port.poll() if port is not None else []
-            for c, _ in replies:
-                if c in {x.value for x in Command}:
+                    c, target = self._queue.popleft()
                     cmds.append(c)
+                    if c == "SETPOINT":
+                        sp_new = target
+            replies = port.poll() if port is not None else []
+            answers = []
+            for c, addr, msg in replies:
+                ans = None
+                if c == "SETPOINT":
+                    try:
+                        sp_new = self.check_setpoint(**{k_: v_ for k_, v_ in msg.items() if k_ != "cmd"})
+                        cmds.append(c)
+                    except (ParameterError, TypeError) as exc:
+                        ans = {"error": str(exc)}
+                        rec.event("SETPOINT_REFUSED", str(exc), t_mono=now, severity="warning")
+                elif c in {x.value for x in Command}:
+                    cmds.append(c)
+                elif c != "STATUS":
+                    ans = {"error": f"unknown command {c!r}"}
+                answers.append((addr, msg, ans))
             if auto and k == 0 and (any(fault) or not all(comm_ok)):
                 # drives faulted (or silent) at start-up, e.g. on their own watchdog after this runtime
                 # died: an unattended start must not move anything; the operator resets and starts
@@ -614,7 +738,7 @@ class Runtime:
                          and np.allclose(L_cmd, self.home))
             # the tracking error against the set-point sent two ticks ago (one tick of fieldbus delay
             # and one of the drive's interpolation: what the drive could have reached by now)
-            tracking = (cmd_hist[0] - L_use) if mode in (Mode.TRACK, Mode.HOLD_POSITION, Mode.RAMP_NEUTRAL, Mode.HOMING) else np.zeros(3)
+            tracking = (cmd_hist[0] - L_use) if mode in (Mode.TRACK, Mode.HOLD_POSITION, Mode.RAMP_NEUTRAL, Mode.HOMING, Mode.SETPOINT) else np.zeros(3)
             x = Inputs(t=now, lengths=tuple(L_use), speeds=tuple(V), forces=tuple(F), tracking=tuple(tracking),
                        comm_ok=comm_ok, drive_fault=fault, mru_ok=mru_ok, homed=homed, singularity_margin=sing_margin)
             state, mode, events = sup.step(x, cmds)
@@ -635,13 +759,26 @@ class Runtime:
                 # last guard: no set-point step beyond the speed limit (a glitch never becomes a jump)
                 L_cmd = prev + np.clip(target - prev, -self.v_max * T, self.v_max * T)
                 v_cmd = (L_cmd - prev) / T
+            elif mode is Mode.SETPOINT:
+                if sp_new is not None or sp_q1 is None:  # a new target: from where the command is now
+                    sp_q0 = self._q_of(L_cmd)
+                    sp_q1, _, sp_T = sp_new if sp_new is not None else (sp_q0, None, 1.0)
+                    sp_t0 = now
+                s = float(unit_profile(np.array([(now - sp_t0) / sp_T]))[0, 0])
+                ik = kin.ik_batch((sp_q0 + s * (sp_q1 - sp_q0))[None])
+                target = ik.lengths[0] if ik.status[0] == 0 else prev
+                L_cmd = prev + np.clip(target - prev, -self.v_max * T, self.v_max * T)
+                v_cmd = (L_cmd - prev) / T
             elif mode is Mode.RAMP_NEUTRAL:
                 L_cmd, v_cmd = ramp_step(L_cmd, v_cmd, self.home, self.v_max, self.a_max, T)
             elif mode is Mode.HOLD_POSITION:
                 v_cmd = np.zeros(3)
             else:  # QUICK_STOP, DISABLED: the drives stop themselves; the command follows the legs
                 L_cmd, v_cmd = L_use.copy(), np.zeros(3)
+            if mode is not Mode.SETPOINT:
+                sp_q1 = None
             mode_prev = mode
+            self._L_cmd_now = L_cmd
             # ---- 5. outputs
             word = ("off",) if mode is Mode.DISABLED else (("stop",) if mode is Mode.QUICK_STOP else ("on",))
             if word != ctrl_word:
@@ -652,9 +789,29 @@ class Runtime:
                 cyc = bus.cycle(L_cmd)
             else:
                 bus.command(L_cmd)
-            for c, addr in replies:
-                port.reply(addr, {"state": state.value, "mode": mode.value, "mru": verdict, "latched": sup.latched,
-                                  "causes": list(sup.latch_causes)})
+            if now >= pub_next or answers:  # the telemetry a console reads: at most 50 Hz
+                pub_next = now + 0.02
+                self.latest = {
+                    "t_run": now - t0, "state": state.value, "mode": mode.value, "latched": sup.latched,
+                    "causes": list(sup.latch_causes),
+                    "mru": {"roll": mru_now[0], "pitch": mru_now[1], "heave": mru_now[2], "verdict": verdict},
+                    "deck": {"roll": rpy_deck[0], "pitch": rpy_deck[1], "heave": rpy_deck[2]},
+                    "legs": {"L": L_use.tolist(), "v": V.tolist(), "F": F.tolist(), "Lcmd": L_cmd.tolist()},
+                    "pose": [float(v) for v in pose_now], "mass_kg": mass_est if math.isfinite(mass_est) else None,
+                    "loop": {"overruns": overruns, "rate_hz": cfg.runtime.rate_hz}}
+            for addr, msg, ans in answers:
+                out = {"state": state.value, "mode": mode.value, "mru": verdict, "latched": sup.latched,
+                       "causes": list(sup.latch_causes)}
+                if ans:
+                    out.update(ans)
+                if isinstance(msg, dict) and str(msg.get("cmd", "")).upper() == "STATUS" and msg.get("telemetry"):
+                    since = msg.get("since", 0)
+                    since = since if isinstance(since, int) else 0
+                    out["telemetry"] = self.latest
+                    out["events"] = [e for e in list(self.events) if e["seq"] > since][-40:]
+                    if msg.get("info"):
+                        out["info"] = self.info()
+                port.reply(addr, out)
             # ---- 6. record
             rec.record("legs", now, np.concatenate([L_use, V, F, L_cmd]))
             work = self.clock() - now
@@ -677,7 +834,7 @@ class Runtime:
                 n_stat += 1
         # ---- shutdown: stop and disable the drives, record the end
         now = self.clock()
-        if state in (State.COMPENSATING, State.HOLD, State.HOMING, State.READY):
+        if state in MOVING_STATES:
             bus.control(enable=True, quick_stop=True)
         bus.control(enable=False)
         p = periods[1:n_stat]
