@@ -351,7 +351,9 @@ class RuntimeSource(Source):
         if r is None:
             raise _cfg_err(f"runtime at {self.addr[0]}:{self.addr[1]} did not answer {c} within {self.timeout_s:g} s")
         if "error" in r:
-            raise ParameterError("setpoint" if c == "SETPOINT" else "cmd", args or c, r["error"])
+            if "parameter" in r:
+                raise ParameterError(r["parameter"], r.get("value"), r.get("limit", r["error"]))
+            raise ParameterError("cmd", c, r["error"])
 
 
 class SimulateSource(RuntimeSource):
@@ -382,7 +384,7 @@ class SimulateSource(RuntimeSource):
                                    "duration_s": self.duration_s + 10.0},
                        "mru": {"url": f"udp://127.0.0.1:{self.ports['mru']}"},
                        "drives": {"url": f"modbus://127.0.0.1:{self.ports['drives']}", "watchdog_ms": 500,
-                                  "timeout_ms": 150.0},
+                                  "timeout_ms": 100.0, "max_missed": 3},
                        "record": {"folder": str(self.folder / "rec"), "enabled": bool(record)}}
         runtime_config_from_mapping(self.config, origin="console --simulate")  # validated before anything runs
         self.procs: dict = {}

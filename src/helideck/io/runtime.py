@@ -104,6 +104,8 @@ class DrivesSection(_Strict):
     url: str = Field("modbus://127.0.0.1:5020", description="modbus://HOST:PORT or ascii:///dev/ttyX (LA23 microcontroller)")
     watchdog_ms: int = Field(100, description="the drives' communication watchdog; must be > 0")
     timeout_ms: float = Field(20.0, gt=0.0, le=1000.0, description="a drive that does not answer within it is 'no answer'")
+    max_missed: int = Field(1, ge=1, le=100, description="consecutive unanswered exchanges of an axis before its "
+                            "communication counts as lost (1: the first; the drives' own watchdog stops them regardless)")
 
     @field_validator("url")
     @classmethod
@@ -210,6 +212,14 @@ def load_runtime_config(path: str | Path) -> RuntimeConfig:
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ConfigError("--config", str(p), "valid TOML", detail=str(exc)) from None
     return runtime_config_from_mapping(data, origin=str(p))
+
+
+def _json_safe(v: Any) -> Any:
+    try:
+        json.dumps(v, allow_nan=False)
+        return v
+    except (TypeError, ValueError):
+        return repr(v)[:64]
 
 
 def _rot(a: float, b: float, c: float) -> np.ndarray:
@@ -589,6 +599,7 @@ class Runtime:
         mru_verdict_prev = None
         comm_prev = (True, True, True)
         codes_prev = ("NONE", "NONE", "NONE")
+        missed = [0, 0, 0]
         deck_R = np.eye(3)
         ship_heave = 0.0
         n_max = int(max(dur, 1.0) / T) + 16 if dur > 0 else 1 << 20
@@ -643,7 +654,9 @@ class Runtime:
             # the drives' state: from the previous tick's cyclic exchange (one period old, as on a fieldbus),
             # or read when the bus has no cyclic exchange
             reads = cyc if cyc is not None else bus.read()
-            comm_ok = tuple(bool(ok) and st is not None for ok, st in reads)
+            answered = [bool(ok) and st is not None for ok, st in reads]
+            missed = [0 if a_ else m_ + 1 for a_, m_ in zip(answered, missed)]
+            comm_ok = tuple(m_ < cfg.drives.max_missed for m_ in missed)
             L = np.array([st.position_m if (ok and st) else np.nan for ok, st in reads])
             V = np.array([st.velocity_m_s if (ok and st) else 0.0 for ok, st in reads])
             F = np.array([st.force_N if (ok and st and math.isfinite(st.force_N)) else 0.0 for ok, st in reads])
@@ -656,7 +669,7 @@ class Runtime:
                 rec.event("DRIVE_COMM", f"drive answers {list(comm_ok)}", t_mono=now)
                 comm_prev = comm_ok
             L_use = np.where(np.isfinite(L), L, L_cmd)
-            if not have_meas and all(comm_ok):
+            if not have_meas and all(answered):
                 L_cmd, have_meas = L_use.copy(), True
             # ---- 2. estimate
             if new_valid and self.comp.has_sample:
@@ -702,7 +715,8 @@ class Runtime:
                         sp_new = self.check_setpoint(**{k_: v_ for k_, v_ in msg.items() if k_ != "cmd"})
                         cmds.append(c)
                     except (ParameterError, TypeError) as exc:
-                        ans = {"error": str(exc)}
+                        ans = {"error": str(exc), "parameter": getattr(exc, "name", "setpoint"),
+                               "value": _json_safe(getattr(exc, "value", None)), "limit": getattr(exc, "limit", str(exc))}
                         rec.event("SETPOINT_REFUSED", str(exc), t_mono=now, severity="warning")
                 elif c in {x.value for x in Command}:
                     cmds.append(c)
