@@ -7,7 +7,7 @@ STAMP  := $(VENV)/.installed
 OUT    ?= out
 NPROC  ?= $(shell nproc 2>/dev/null || echo 2)
 
-.PHONY: demo reproduce test bench venv clean
+.PHONY: demo reproduce test bench venv clean browser console
 
 $(STAMP): requirements.lock pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -21,11 +21,25 @@ venv: $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/helideck simulate --out $(OUT)/simulate
 
+console: $(STAMP)
+	$(VENV)/bin/helideck console --simulate default
+
 reproduce: $(STAMP)
 	$(VENV)/bin/helideck reproduce --out $(OUT)/reproduce
 
+# the console's browser tests drive Debian's chromium (issue 10): installed here when missing, with apt as
+# root or through sudo (no other manual step); CHROMIUM=/path/to/chromium uses another build
+CHROMIUM ?= $(shell command -v chromium 2>/dev/null || command -v chromium-browser 2>/dev/null)
+browser:
+	@if [ -z "$(CHROMIUM)" ]; then \
+	  if [ "$$(id -u)" = 0 ]; then SUDO=; elif command -v sudo >/dev/null; then SUDO=sudo; else \
+	    echo "error: chromium is missing and this user cannot install it (apt-get install chromium)"; exit 2; fi; \
+	  echo "installing Debian's chromium for the browser tests ..."; \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq --no-install-recommends chromium >/dev/null; \
+	fi
+
 # the tests on every core, then the real-time ones alone (their clocks must not share the CPU with the rest)
-test: $(STAMP)
+test: $(STAMP) browser
 	$(PY) -m pytest -q -n $(NPROC) -m "not realtime"
 	$(PY) -m pytest -q -m realtime
 

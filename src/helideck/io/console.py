@@ -286,6 +286,8 @@ class RuntimeSource(Source):
 
     def _ask(self, msg: dict) -> dict | None:
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            if _is_loopback(self.addr[0]):  # never an implicit bind to every interface
+                s.bind(("127.0.0.1", 0))
             s.settimeout(self.timeout_s)
             try:
                 s.sendto(json.dumps(msg).encode(), self.addr)

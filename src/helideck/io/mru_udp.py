@@ -300,11 +300,22 @@ def encode_stream(samples: list[AttitudeSample], fmt: str, plan: FaultPlan = Fau
     return out
 
 
+def _loopback(host: str) -> bool:
+    import ipaddress
+
+    try:
+        return host == "localhost" or ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
 def stream_udp(schedule: list[tuple[float, bytes]], host: str, port: int, *, realtime: bool = True,
                t0: float | None = None, stop=None) -> int:
     """Send the datagrams of a schedule to ``host:port`` at their times (monotonic clock); returns the
     number sent. ``stop()`` returning True ends the stream early."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    if _loopback(host):  # a sender bound to loopback: no port of it is open on the other interfaces
+        sock.bind(("127.0.0.1", 0))
     n = 0
     start = time.monotonic() if t0 is None else t0
     base = schedule[0][0] if schedule else 0.0
