@@ -98,6 +98,22 @@ def test_live_simulation_listens_on_loopback_only_and_stops_cleanly(tmp_path):
         r = urllib.request.Request(url + "api/info", headers={"Authorization": "Bearer " + TOKENS["viewer"]})
         info = json.loads(urllib.request.urlopen(r, timeout=10).read())
         assert info["source"] == "simulate" and info["role"] == "viewer"
+        # the mass the legs carry (statics on the measured forces) is the servo plant's deck and rods at rest
+        from helideck.io.runtime import _scenario
+        from helideck.studies.simulate import prepare
+
+        pp = prepare(_scenario("default"))
+        m_true = pp.deck_mass_kg + 3.0 * pp.legs.rod_mass_kg
+        r = urllib.request.Request(url + "api/status", headers={"Authorization": "Bearer " + TOKENS["viewer"]})
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 30:
+            f = json.loads(urllib.request.urlopen(r, timeout=10).read())
+            if f.get("state") == "READY" and f.get("mass_kg"):
+                break
+            time.sleep(0.3)
+        time.sleep(3.0)  # the estimate's 1 s low-pass settles
+        f = json.loads(urllib.request.urlopen(r, timeout=10).read())
+        assert f["state"] == "READY" and f["mass_kg"] == pytest.approx(m_true, rel=0.01), (f["mass_kg"], m_true)
     finally:
         p.send_signal(signal.SIGINT)
         try:

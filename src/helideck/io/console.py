@@ -248,15 +248,19 @@ class Source:
 
 
 def _helicopter(scenario) -> dict | None:
-    td = getattr(scenario, "touchdown", None)
-    if td is None:
-        return None
+    """The scenario's helicopter for the 3-D view (its gear from the scenario; the fuselage drawn about
+    2.6 wheelbases long and 2 CG heights tall, a picture, not a model), or None without one."""
+    from helideck.studies.simulate import prepare
+
     try:
-        gear = getattr(td, "gear", None) or td
-        return {"length_m": float(getattr(gear, "wheelbase_m", 3.64)) * 1.8,
-                "width_m": float(getattr(gear, "track_m", 1.9)) * 1.1, "height_m": 1.2}
-    except (TypeError, ValueError):
+        h = prepare(scenario).heli
+    except (ParameterError, ValueError, AttributeError):
         return None
+    if h is None:
+        return None
+    return {"name": h.name, "mass_kg": float(h.mass_kg), "wheelbase_m": float(h.wheelbase_m), "track_m": float(h.track_m),
+            "cg_m_H": [float(v) for v in h.cg_m_H], "length_m": 2.6 * float(h.wheelbase_m),
+            "width_m": 1.1 * float(h.track_m), "height_m": 2.0 * float(h.cg_m_H[2])}
 
 
 class RuntimeSource(Source):
