@@ -79,7 +79,7 @@ def one_run(client, n_workers: int, cases: list[dict], store: str) -> dict:
             "store_bytes_per_task": _dir_bytes(store) / len(cases), "tasks_per_worker": sorted(rep.workers.values())}
 
 
-def measure(cases: list[dict], tmp: str, rounds: int, long_s: float | None) -> dict:
+def measure(cases: list[dict], tmp: str, rounds: int, long_s: float | None, smoke: bool = False) -> dict:
     """A 1-worker and a 2-worker LocalCluster side by side, both warmed; the campaign alternately on each
     (``rounds`` times: the host's speed drifts, so the best round of each is compared)."""
     from contextlib import ExitStack
@@ -105,7 +105,7 @@ def measure(cases: list[dict], tmp: str, rounds: int, long_s: float | None) -> d
             out[n].update(best)
         c2 = clients[2]
         tiny = [{"hs_m": 2.0, "tp_s": 8.0, "heading_deg": 180.0, "seed": i, "duration_s": 600.0, "rate_hz": 10.0}
-                for i in range(200)]
+                for i in range(20 if smoke else 200)]
         r2 = run_campaign(tiny, deck_statistics_task, os.path.join(tmp, "tiny"), scheduler=c2)
         m2 = sum(r2.runtimes_s.values()) / len(tiny)
         w2 = r2.run_wall_s * 2 / len(tiny)
@@ -136,7 +136,7 @@ def main() -> int:
                "distributed": distributed.__version__, "mujoco": mujoco.__version__, "numba": numba.__version__}
     rounds = 1 if a.smoke else 2 if a.quick else 3
     with tempfile.TemporaryDirectory(prefix="bench_campaign_") as tmp:
-        m = measure(cases, tmp, rounds, None if a.quick else 1200.0)
+        m = measure(cases, tmp, rounds, None if a.quick else 1200.0, smoke=a.smoke)
     one, two = m[1], m[2]
 
     speedup = two["throughput_tasks_per_s"] / one["throughput_tasks_per_s"]

@@ -336,6 +336,7 @@ def test_pid_on_the_hbridge_actuator_in_closed_loop(la23):
     assert m["settling_time_s"] == pytest.approx(tun.achieved["settling_time_s"], rel=0.25)
 
 
+@pytest.mark.realtime  # a rig at 100 Hz over a pty: its timing jitter is checked
 def test_serial_rig_on_simulated_board_matches_in_process_rig(la23):
     from helideck.io.la23_ascii import SimLa23
 

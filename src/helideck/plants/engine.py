@@ -33,7 +33,7 @@ from helideck.dynamics.rigid import NW_RIGID, rigid_accel, rigid_qdd, rigid_stat
 from helideck.kinematics._kernels import OK, fk_one, ik_one
 
 __all__ = ["PLANT_REDUCED", "PLANT_RIGID", "PLANT_DECOUPLED", "PLANT_FUNCTIONS", "RK4", "SEMI_IMPLICIT_EULER",
-           "simulate_kernel", "control_tick", "NW_ENGINE"]
+           "simulate_kernel", "run_simulate_kernel", "control_tick", "NW_ENGINE"]
 
 PLANT_REDUCED = 0
 PLANT_RIGID = 1
@@ -293,3 +293,16 @@ def simulate_kernel(measure, first, deriv, pp, G, g_B, x0,
             x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
     x_final[:] = x
     return n
+
+
+def run_simulate_kernel(*args):
+    """:func:`simulate_kernel` (same arguments, same result), surviving numba's cache bug.
+
+    numba sometimes fails to *save* the cache index of a new specialisation of this kernel (its
+    first-class function arguments: ``ReferenceError: underlying object has vanished``), more often when
+    two processes fill the cache at once (the parallel tests). The error comes after the compilation and
+    before anything runs; the compiled code is then in memory, so the call is made again."""
+    try:
+        return simulate_kernel(*args)
+    except ReferenceError:
+        return simulate_kernel(*args)
