@@ -393,6 +393,7 @@ class SimulateSource(RuntimeSource):
                                   "timeout_ms": 100.0, "max_missed": 3},
                        "record": {"folder": str(self.folder / "rec"), "enabled": bool(record)}}
         runtime_config_from_mapping(self.config, origin="console --simulate")  # validated before anything runs
+        self._heli = _helicopter(_scenario(scenario))  # once, here: it prepares the scenario (seconds)
         self.procs: dict = {}
         super().__init__(f"127.0.0.1:{self.ports['control']}", timeout_s=0.5)
 
@@ -456,9 +457,7 @@ class SimulateSource(RuntimeSource):
 
     def info(self) -> dict:
         i = super().info()
-        from helideck.io.runtime import _scenario
-
-        i["geometry"]["helicopter"] = _helicopter(_scenario(self.scenario))
+        i["geometry"]["helicopter"] = self._heli
         i["folder"] = str(self.folder)
         return i
 
