@@ -60,8 +60,7 @@ def rad(d):
 # them alone, after the rest has run on every core (pytest-xdist), so that no other test's load slows
 # their clocks (docs/testing.md)
 REALTIME_MODULES = {"test_runtime", "test_runtime_e2e", "test_drives", "test_mru_udp", "test_mru_serial",
-                    "test_la23_ascii", "test_recorder", "test_console_browser", "test_console", "test_console_cli",
-                    "test_eventlog"}
+                    "test_la23_ascii", "test_recorder", "test_console_browser", "test_console", "test_eventlog"}
 
 
 def pytest_collection_modifyitems(config, items):

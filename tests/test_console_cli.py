@@ -67,6 +67,7 @@ def _listening(pids):
     return out
 
 
+@pytest.mark.realtime  # the live simulation's control loop and drives run in real time
 def test_live_simulation_listens_on_loopback_only_and_stops_cleanly(tmp_path):
     out = tmp_path / "out"
     p = subprocess.Popen([HELIDECK, "console", "--simulate", "default", "--port", "0", "--tokens",

@@ -577,6 +577,7 @@ class Runtime:
                              ("legs", ("L1", "L2", "L3", "v1", "v2", "v3", "F1", "F2", "F3", "Lcmd1", "Lcmd2", "Lcmd3")),
                              ("loop", ("period", "work", "overrun", "state", "mode"))):
             rec.add_channel(name, fields)
+        self._t0 = self.clock()  # the events' run time until the loop's own t0 (a few ms later)
         bus.connect()
         ok_cfg = bus.configure(cfg.drives.watchdog_ms)
         rec.event("RUNTIME_START", f"runtime at {cfg.runtime.rate_hz:g} Hz, scenario {cfg.scenario.name}",
