@@ -40,8 +40,8 @@ browser:
 
 # the tests on every core, then the real-time ones alone (their clocks must not share the CPU with the rest)
 test: $(STAMP) browser
-	$(PY) -m pytest -q -n $(NPROC) -m "not realtime"
-	$(PY) -m pytest -q -m realtime
+	$(PY) -m pytest -q -n $(NPROC) -m "not realtime" --durations=15
+	$(PY) -m pytest -q -m realtime --durations=15
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_kinematics.py

@@ -180,15 +180,21 @@ def console(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def browser():
+def browser(tmp_path_factory):
     if not Path(CHROMIUM).exists():
         pytest.fail(f"chromium is missing at {CHROMIUM}: the console's browser tests need Debian's chromium "
                     "(`make browser`, or apt-get install chromium; CHROMIUM=/path/to/chromium for another build)")
     from playwright.sync_api import sync_playwright
 
+    # the browser at a lower priority than the live simulation: on a 2-core test machine its software
+    # WebGL would otherwise take the CPU the simulated drives and the control loop need in real time (an
+    # operator's browser runs on its own machine)
+    nice = tmp_path_factory.mktemp("chromium") / "chromium-nice"
+    nice.write_text(f'#!/bin/sh\nexec nice -n 15 "{CHROMIUM}" "$@"\n')
+    nice.chmod(0o755)
     pw = sync_playwright().start()
     try:
-        b = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
+        b = pw.chromium.launch(executable_path=str(nice), headless=True, args=CHROMIUM_ARGS)
     except Exception:
         pw.stop()
         raise

@@ -389,8 +389,10 @@ class SimulateSource(RuntimeSource):
                                    "commands": ["HOME"] if auto_home else [], "control_port": self.ports["control"],
                                    "duration_s": self.duration_s + 10.0},
                        "mru": {"url": f"udp://127.0.0.1:{self.ports['mru']}"},
-                       "drives": {"url": f"modbus://127.0.0.1:{self.ports['drives']}", "watchdog_ms": 500,
-                                  "timeout_ms": 100.0, "max_missed": 3},
+                       # a simulation on a shared machine (the browser beside it): a drive may miss a few
+                       # exchanges before its link counts as lost; the simulated drives' watchdog stays on
+                       "drives": {"url": f"modbus://127.0.0.1:{self.ports['drives']}", "watchdog_ms": 1000,
+                                  "timeout_ms": 100.0, "max_missed": 5},
                        "record": {"folder": str(self.folder / "rec"), "enabled": bool(record)}}
         runtime_config_from_mapping(self.config, origin="console --simulate")  # validated before anything runs
         self._heli = _helicopter(_scenario(scenario))  # once, here: it prepares the scenario (seconds)
@@ -434,6 +436,22 @@ class SimulateSource(RuntimeSource):
             raise _cfg_err(f"--simulate = {self.scenario!r}: the runtime did not start (see {self.folder / 'run.log'})")
         self._spawn("sim-mru", "sim-mru", "--port", str(self.ports["mru"]), "--scenario", self.scenario,
                     "--duration", str(self.duration_s))
+        # ready when the runtime sees the MRU (the stream needs a few seconds to synthesise the sea): a
+        # START from the first page is then not refused for want of a valid MRU
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < timeout_s:
+            r = self._ask({"cmd": "STATUS"})
+            if r is not None and r.get("mru") == "VALID":
+                break
+            if any(p.poll() is not None for p, _ in self.procs.values()):
+                break
+            time.sleep(0.2)
+        else:
+            r = None
+        if r is None or r.get("mru") != "VALID":
+            self.stop()
+            raise _cfg_err(f"--simulate = {self.scenario!r}: the simulated MRU did not reach the runtime "
+                           f"(see {self.folder / 'sim-mru.log'})")
         super().start()
 
     def _wait_log(self, name: str, text: str, timeout_s: float) -> bool:
