@@ -40,7 +40,6 @@ browser:
 
 # the tests on every core, then the real-time ones alone (their clocks must not share the CPU with the rest)
 test: $(STAMP) browser
-	$(PY) tests/warm_caches.py
 	$(PY) -m pytest -q -n $(NPROC) -m "not realtime" --durations=15
 	$(PY) -m pytest -q -m realtime --durations=15
 

@@ -789,6 +789,19 @@ class ConsoleServer:
                         "ttl_s": self.lease.ttl_s})
         return f
 
+    def _send(self, cmd: str, **args):
+        """A checked command to the source: 200, 422 (refused: the parameter, its value, its limit), or 503
+        (the runtime did not answer)."""
+        from aiohttp import web
+
+        try:
+            self.source.command(cmd, **args)
+        except ConfigError as exc:  # before ParameterError, its base class
+            return _err(503, str(exc))
+        except ParameterError as exc:
+            return _err(422, str(exc), parameter=exc.name, value=_safe(exc.value), limit=exc.limit)
+        return web.json_response({"accepted": True})
+
     # ------------------------------------------------------------------------------ endpoints
     async def _api_info(self, request):
         from aiohttp import web
@@ -857,8 +870,6 @@ class ConsoleServer:
         return web.json_response({})
 
     async def _api_command(self, request):
-        from aiohttp import web
-
         _, e = self._need(request, "operator")
         if e:
             return e
@@ -871,17 +882,9 @@ class ConsoleServer:
         e = self._lease_error(data)
         if e:
             return e
-        try:
-            self.source.command(cmd.upper())
-        except ParameterError as exc:
-            return _err(422, str(exc), parameter=exc.name, value=_safe(exc.value), limit=exc.limit)
-        except ConfigError as exc:
-            return _err(503, str(exc))
-        return web.json_response({"accepted": True})
+        return self._send(cmd.upper())
 
     async def _api_setpoint(self, request):
-        from aiohttp import web
-
         _, e = self._need(request, "engineer")
         if e:
             return e
@@ -892,13 +895,7 @@ class ConsoleServer:
         e = self._lease_error(data)
         if e:
             return e
-        try:
-            self.source.command("SETPOINT", **{k: data[k] for k in fields})
-        except ParameterError as exc:
-            return _err(422, str(exc), parameter=exc.name, value=_safe(exc.value), limit=exc.limit)
-        except ConfigError as exc:
-            return _err(503, str(exc))
-        return web.json_response({"accepted": True})
+        return self._send("SETPOINT", **{k: data[k] for k in fields})
 
     async def _api_stop(self, request):
         from aiohttp import web

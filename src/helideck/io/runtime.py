@@ -690,10 +690,11 @@ class Runtime:
                     cond = _cond(kin, pose)
                     sing_margin = self._cond_home / cond if math.isfinite(cond) and cond > 0 else 0.0
                     sing_next = now + 0.1
-                if now >= mass_next and float(np.max(np.abs(V))) < 0.1 * self.v_max:
-                    # 10 Hz, legs nearly still: the mass the legs carry, from statics (docs/console.md); while
-                    # they move the actuators' inertial forces (a screw jack's reflected rotor inertia) swamp
-                    # it, so the last value is held
+                if (now >= mass_next and mode in (Mode.HOLD_POSITION, Mode.DISABLED)
+                        and float(np.max(np.abs(V))) < 0.1 * self.v_max):
+                    # 10 Hz, the legs held and still: the mass the legs carry, from statics (docs/console.md).
+                    # While they move (compensating, homing, a set-point) the actuators' inertial forces (a
+                    # screw jack's reflected rotor inertia) swamp it, so the last value is held
                     try:
                         f_unit = payload_forces(self.design.geometry, pose, 1.0).forces_N
                         m_now = float(f_unit @ F / (f_unit @ f_unit))

@@ -182,39 +182,8 @@ PLANT_FUNCTIONS = {
 }
 
 
-# The plant is chosen by an integer, not passed as first-class functions: numba could not save the cache
-# index of a kernel with function arguments ("underlying object has vanished"), so every process compiled
-# it again (about 25 s each: every simulated-drive start, every campaign worker). A branch per call costs
-# nothing next to the model.
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
-def _measure(kind, pp, G, g_B, x, wk, L, ld, pose, phi, q, qd):
-    if kind == PLANT_RIGID:
-        return measure_rigid(pp, G, g_B, x, wk, L, ld, pose, phi, q, qd)
-    if kind == PLANT_DECOUPLED:
-        return measure_decoupled(pp, G, g_B, x, wk, L, ld, pose, phi, q, qd)
-    return measure_reduced(pp, G, g_B, x, wk, L, ld, pose, phi, q, qd)
-
-
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
-def _first(kind, pp, G, g_B, x, F, dx, wk, L, ld, pose, q, qd, qdd):
-    if kind == PLANT_RIGID:
-        return first_rigid(pp, G, g_B, x, F, dx, wk, L, ld, pose, q, qd, qdd)
-    if kind == PLANT_DECOUPLED:
-        return deriv_decoupled(pp, G, g_B, x, F, dx, wk, L, ld, pose, q, qd, qdd)
-    return deriv_reduced(pp, G, g_B, x, F, dx, wk, L, ld, pose, q, qd, qdd)
-
-
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
-def _deriv(kind, pp, G, g_B, x, F, dx, wk, L, ld, pose, q, qd, qdd):
-    if kind == PLANT_RIGID:
-        return deriv_rigid(pp, G, g_B, x, F, dx, wk, L, ld, pose, q, qd, qdd)
-    if kind == PLANT_DECOUPLED:
-        return deriv_decoupled(pp, G, g_B, x, F, dx, wk, L, ld, pose, q, qd, qdd)
-    return deriv_reduced(pp, G, g_B, x, F, dx, wk, L, ld, pose, q, qd, qdd)
-
-
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
-def simulate_kernel(kind, pp, G, g_B, x0,
+def simulate_kernel(measure, first, deriv, pp, G, g_B, x0,
                     ctrl_kind, cp, cs,
                     act_kind, ap, acs,
                     ident_on, ip, ist,
@@ -222,8 +191,7 @@ def simulate_kernel(kind, pp, G, g_B, x0,
                     out_x, out_L, out_ld, out_pose, out_Fc, out_Fa, out_m, out_flags, x_final):
     """Run ``n`` steps. Returns the number of steps completed (``< n``: the plant left its workspace).
 
-    ``kind``: the plant (:data:`PLANT_REDUCED`, :data:`PLANT_RIGID`, :data:`PLANT_DECOUPLED`); its
-    functions (:data:`PLANT_FUNCTIONS`) are chosen by :func:`_measure`, :func:`_first`, :func:`_deriv`.
+    ``measure``, ``first``, ``deriv``: the plant's functions (:data:`PLANT_FUNCTIONS`).
 
     ``ref`` (n, 3, 3): per step, leg [position, velocity, acceleration] x leg.
     ``integrator``: ``RK4`` (default, 4th order) or ``SEMI_IMPLICIT_EULER`` (1st order, symplectic,
@@ -262,7 +230,7 @@ def simulate_kernel(kind, pp, G, g_B, x0,
     ra = np.empty(3)
     for k in range(n):
         t = t0 + k * dt
-        if not _measure(kind, pp, G, g_B, x, wk, L, ld, pose, phi, qs, qds):
+        if not measure(pp, G, g_B, x, wk, L, ld, pose, phi, qs, qds):
             x_final[:] = x
             return k
         # Same steps as control_tick, written out: calling it here (even inlined) cost ~1.8x per step
@@ -297,7 +265,7 @@ def simulate_kernel(kind, pp, G, g_B, x0,
             out_m[k, i] = me[i]
         out_flags[k] = flags
         # the first stage is evaluated on the measured state (the rigid plant reuses its kinematics)
-        if not _first(kind, pp, G, g_B, x, Fa, k1, wk, L, ld, pose, qs, qds, qdds):
+        if not first(pp, G, g_B, x, Fa, k1, wk, L, ld, pose, qs, qds, qdds):
             x_final[:] = x
             return k
         if integrator == SEMI_IMPLICIT_EULER:
@@ -308,17 +276,17 @@ def simulate_kernel(kind, pp, G, g_B, x0,
         # RK4, forces held
         for i in range(6):
             xs[i] = x[i] + 0.5 * dt * k1[i]
-        if not _deriv(kind, pp, G, g_B, xs, Fa, k2, wk, Ls, lds, ps, qs, qds, qdds):
+        if not deriv(pp, G, g_B, xs, Fa, k2, wk, Ls, lds, ps, qs, qds, qdds):
             x_final[:] = x
             return k
         for i in range(6):
             xs[i] = x[i] + 0.5 * dt * k2[i]
-        if not _deriv(kind, pp, G, g_B, xs, Fa, k3, wk, Ls, lds, ps, qs, qds, qdds):
+        if not deriv(pp, G, g_B, xs, Fa, k3, wk, Ls, lds, ps, qs, qds, qdds):
             x_final[:] = x
             return k
         for i in range(6):
             xs[i] = x[i] + dt * k3[i]
-        if not _deriv(kind, pp, G, g_B, xs, Fa, k4, wk, Ls, lds, ps, qs, qds, qdds):
+        if not deriv(pp, G, g_B, xs, Fa, k4, wk, Ls, lds, ps, qs, qds, qdds):
             x_final[:] = x
             return k
         for i in range(6):
@@ -328,10 +296,12 @@ def simulate_kernel(kind, pp, G, g_B, x0,
 
 
 def run_simulate_kernel(*args):
-    """:func:`simulate_kernel` (same arguments, same result). It once took the plant's functions as
-    arguments, and numba then sometimes failed to save its cache index after compiling (``ReferenceError:
-    underlying object has vanished``); the call is still made again on that error (the compiled code is
-    in memory by then and nothing ran), in case numba's cache fails the same way elsewhere."""
+    """:func:`simulate_kernel` (same arguments, same result), surviving numba's cache bug.
+
+    numba sometimes fails to *save* the cache index of a new specialisation of this kernel (its
+    first-class function arguments: ``ReferenceError: underlying object has vanished``), more often when
+    two processes fill the cache at once (the parallel tests). The error comes after the compilation and
+    before anything runs; the compiled code is then in memory, so the call is made again."""
     try:
         return simulate_kernel(*args)
     except ReferenceError:
