@@ -559,7 +559,7 @@ class ReplaySource(Source):
         if c is None or not len(c["t"]):
             return None
         i = int(np.clip(np.searchsorted(c["t"], t, side="right") - 1, 0, len(c["t"]) - 1))
-        return {k: (float(v[i]) if k != "t" else float(v[i])) for k, v in c.items()}
+        return {k: float(v[i]) for k, v in c.items()}
 
     def info(self) -> dict:
         i = dict(self._info)
@@ -585,8 +585,6 @@ class ReplaySource(Source):
 
     def events_since(self, seq: int) -> list[dict]:
         t = self._now()
-        if seq > 0 and self._events and seq >= len(self._events):
-            return []
         return [e for e in self._events if e["seq"] > seq and e["t"] <= t]
 
     def command(self, cmd: str, **args) -> None:
@@ -842,13 +840,17 @@ class ConsoleServer:
         log.info("control lease taken by a %s", role)
         return web.json_response({"lease": lid, "ttl_s": self.lease.ttl_s}, headers={"Cache-Control": "no-store"})
 
+    async def _lease_body(self, request):
+        """``({"lease": id}, None)`` from an operator or engineer, or ``(None, error response)``."""
+        _, e = self._need(request, "operator")
+        if e:
+            return None, e
+        return await self._body(request, {"lease"}, {"lease"})
+
     async def _api_heartbeat(self, request):
         from aiohttp import web
 
-        _, e = self._need(request, "operator")
-        if e:
-            return e
-        data, e = await self._body(request, {"lease"}, {"lease"})
+        data, e = await self._lease_body(request)
         if e:
             return e
         if not self.lease.heartbeat(data["lease"]):
@@ -858,10 +860,7 @@ class ConsoleServer:
     async def _api_release(self, request):
         from aiohttp import web
 
-        _, e = self._need(request, "operator")
-        if e:
-            return e
-        data, e = await self._body(request, {"lease"}, {"lease"})
+        data, e = await self._lease_body(request)
         if e:
             return e
         if not self.lease.matches(data["lease"]):
