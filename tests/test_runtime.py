@@ -149,14 +149,17 @@ def test_drive_server_killed_is_comm_lost_and_the_drives_stop(tmp_path):
 
 
 def test_slow_drive_responses_overrun_but_do_not_stop(tmp_path):
-    """Responses held 6 ms each (3 per tick > the 5 ms period, < the 20 ms timeout): the loop overruns
-    and counts it, skips the missed ticks (no burst), and keeps compensating."""
-    rig = Rig(tmp_path, duration_s=6.0)
+    """Responses held 6 ms each (3 per tick > the 5 ms period): the loop overruns and counts it, skips the
+    missed ticks (no burst), and keeps compensating. What is tested is the overrun, not a lost exchange
+    (test_drive_server_killed_is_comm_lost...): the timeout is 40 ms and two exchanges in a row may go
+    unanswered, since on a loaded 2-core machine a 6 ms hold in a Python proxy thread came back after
+    more than 20 ms once (a CI run: COMM_LOST, then FAULT)."""
+    rig = Rig(tmp_path, duration_s=6.0, cfg=config(tmp_path, drives={"timeout_ms": 40.0, "max_missed": 2}))
     rig.sd.start()
     proxy = DelayProxy((rig.sd.host, rig.sd.port), 0.006)
     from helideck.io.drives import DriveBus
 
-    rig.bus = DriveBus("127.0.0.1", proxy.port, timeout_s=0.02)
+    rig.bus = DriveBus("127.0.0.1", proxy.port, timeout_s=rig.cfg.drives.timeout_ms * 1e-3)
     rig.sd.start = lambda: rig.sd  # already started
     orig = Rig.start
 
