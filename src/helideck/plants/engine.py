@@ -16,6 +16,7 @@ rigid-body model, and the per-actuator decoupled model (4.52)/(4.58)
 from __future__ import annotations
 
 import math
+import types
 
 import numpy as np
 from numba import njit
@@ -43,9 +44,9 @@ SEMI_IMPLICIT_EULER = 1
 NW_ENGINE = NW_RIGID + 40  # + FK scratch (11) + q/q' copies
 
 
-# Plant functions. Each plant gets its own three functions with one signature; the engine takes them as
-# first-class function arguments, so numba compiles one specialised loop per plant (a runtime switch
-# over all plants inside one loop kept the rigid model's call alive in every loop and cost ~40 %).
+# Plant functions. Each plant gets its own three functions with one signature, and its own compiled loop
+# (:func:`_plant_kernel`): a runtime switch over all plants inside one loop kept the rigid model's call
+# alive in every loop and cost ~40 %.
 # x = (q, q') for reduced/rigid, (l, l') for decoupled; q, qd, qdd are 3-element scratch arrays.
 
 
@@ -182,16 +183,16 @@ PLANT_FUNCTIONS = {
 }
 
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)
-def simulate_kernel(measure, first, deriv, pp, G, g_B, x0,
-                    ctrl_kind, cp, cs,
-                    act_kind, ap, acs,
-                    ident_on, ip, ist,
-                    ref, noise, t0, dt, n, integrator,
-                    out_x, out_L, out_ld, out_pose, out_Fc, out_Fa, out_m, out_flags, x_final):
+def _simulate_loop(pp, G, g_B, x0,
+                   ctrl_kind, cp, cs,
+                   act_kind, ap, acs,
+                   ident_on, ip, ist,
+                   ref, noise, t0, dt, n, integrator,
+                   out_x, out_L, out_ld, out_pose, out_Fc, out_Fa, out_m, out_flags, x_final):
     """Run ``n`` steps. Returns the number of steps completed (``< n``: the plant left its workspace).
 
-    ``measure``, ``first``, ``deriv``: the plant's functions (:data:`PLANT_FUNCTIONS`).
+    The template of the per-plant kernels (:func:`_plant_kernel`): ``measure``, ``first`` and ``deriv``
+    are globals of each kernel's copy, bound to the plant's functions (:data:`PLANT_FUNCTIONS`).
 
     ``ref`` (n, 3, 3): per step, leg [position, velocity, acceleration] x leg.
     ``integrator``: ``RK4`` (default, 4th order) or ``SEMI_IMPLICIT_EULER`` (1st order, symplectic,
@@ -295,14 +296,48 @@ def simulate_kernel(measure, first, deriv, pp, G, g_B, x0,
     return n
 
 
-def run_simulate_kernel(*args):
-    """:func:`simulate_kernel` (same arguments, same result), surviving numba's cache bug.
+def _plant_kernel(kind: int):
+    """The closed-loop kernel of one plant: a copy of :func:`_simulate_loop` whose globals ``measure``,
+    ``first``, ``deriv`` are the plant's functions, compiled and cached by numba.
 
-    numba sometimes fails to *save* the cache index of a new specialisation of this kernel (its
-    first-class function arguments: ``ReferenceError: underlying object has vanished``), more often when
-    two processes fill the cache at once (the parallel tests). The error comes after the compilation and
-    before anything runs; the compiled code is then in memory, so the call is made again."""
+    Why a copy with its own globals: numba compiles a call to a global jitted function directly (as fast
+    as the plant written into the loop), and caches a function whose arguments are plain arrays and
+    numbers. The alternatives were each measured (one run, 10 s of the default roll, best of 3):
+
+    * the plant's functions as arguments (the kernel before): fast (reduced 4.5 ms, rigid 22.5 ms,
+      decoupled 3.0 ms), but numba types a function argument by the dispatcher object, whose pickle
+      changes from process to process, so the cache never hit (its index grew by three entries every
+      run) and every process compiled it again, 12-23 s per plant;
+    * the plant as an integer and a branch to its functions: cached, but 1.2-1.9x slower per step even
+      with the branch on a constant (reduced 7.7 ms, rigid 25.8 ms, decoupled 3.7 ms);
+    * a closure over the functions: as fast, and never cached for the same reason as the arguments.
+
+    Each copy has its own qualified name, so its cache index is its own file (the code is the same for
+    the three; numba's key would not tell them apart). numba refreshes the cache when this file changes.
+    """
+    measure, first, deriv = PLANT_FUNCTIONS[kind]
+    name = f"_simulate_{('reduced', 'rigid', 'decoupled')[kind]}"
+    g = dict(globals(), measure=measure, first=first, deriv=deriv)
+    f = types.FunctionType(_simulate_loop.__code__, g, name)
+    f.__qualname__ = name
+    f.__doc__ = _simulate_loop.__doc__
+    return njit(cache=True, nogil=True, error_model="numpy", fastmath=_FM)(f)
+
+
+_KERNELS = {kind: _plant_kernel(kind) for kind in PLANT_FUNCTIONS}
+
+
+def simulate_kernel(kind: int, *args):
+    """Run ``n`` steps of the closed loop on plant ``kind`` (:data:`PLANT_REDUCED`, :data:`PLANT_RIGID`,
+    :data:`PLANT_DECOUPLED`). ``args``: those of :func:`_simulate_loop` (``pp, G, g_B, x0, ctrl_kind,
+    cp, cs, act_kind, ap, acs, ident_on, ip, ist, ref, noise, t0, dt, n, integrator, out_x, out_L,
+    out_ld, out_pose, out_Fc, out_Fa, out_m, out_flags, x_final``). Returns the number of steps
+    completed (``< n``: the plant left its workspace)."""
     try:
-        return simulate_kernel(*args)
-    except ReferenceError:
-        return simulate_kernel(*args)
+        kernel = _KERNELS[kind]
+    except KeyError:
+        raise ValueError(f"plant kind = {kind!r}: one of {sorted(_KERNELS)}") from None
+    return kernel(*args)
+
+
+run_simulate_kernel = simulate_kernel  # the name the studies call it by

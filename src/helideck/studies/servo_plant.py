@@ -21,7 +21,7 @@ import numpy as np
 
 from helideck.control.supervisor import ramp_step
 from helideck.errors import ParameterError, check_positive
-from helideck.plants.engine import PLANT_FUNCTIONS, RK4, run_simulate_kernel
+from helideck.plants.engine import RK4, run_simulate_kernel
 from helideck.studies.track import PLANTS, TrackSpec, kernel_setup
 
 __all__ = ["ServoPlant", "servo_plant_for"]
@@ -61,7 +61,7 @@ class ServoPlant:
         self.kin = ks.kin
         self.home_lengths = ks.home.lengths.copy()
         self.x = ks.x0.copy()
-        self._fns = PLANT_FUNCTIONS[PLANTS[plant]]
+        self._kind = PLANTS[plant]
         # the trajectory generator's state (the profiled set-point the position loop follows)
         self.p = self.home_lengths.copy()
         self.v = np.zeros(3)
@@ -117,7 +117,7 @@ class ServoPlant:
         o3 = [np.empty((n, 3)) for _ in range(5)]
         flags = np.zeros(n, np.int64)
         x_end = np.empty(6)
-        args = (*self._fns, ks.pp, self.kin._G, ks.gB, self.x, ks.ctrl.kind, ks.ctrl._p, ks.ctrl._s,
+        args = (self._kind, ks.pp, self.kin._G, ks.gB, self.x, ks.ctrl.kind, ks.ctrl._p, ks.ctrl._s,
                 ks.ap_rec.kind, ks.ap, ks.acs, False, ks.ip, ks.ist, ref, np.zeros((n, 3)), self.t,
                 self.dt, n, RK4, out6, o3[0], o3[1], out6b, o3[2], o3[3], o3[4], flags, x_end)
         done = run_simulate_kernel(*args)
