@@ -372,9 +372,12 @@ def test_runtime_over_serial_mru_and_the_la23_board(tmp_path):
             if stop.is_set():
                 return
             d = t0 + t - sched[0][0] - time.monotonic()
-            if d > 0:
-                time.sleep(d)
-            os.write(master, data)
+            if d > 0 and stop.wait(d):
+                return
+            try:
+                os.write(master, data)
+            except OSError:  # the pty closed: the test is over
+                return
 
     th = threading.Thread(target=feed, daemon=True)
     th.start()
@@ -392,6 +395,7 @@ def test_runtime_over_serial_mru_and_the_la23_board(tmp_path):
     snap1 = board.snapshot()
     rth.join(20)
     stop.set()
+    th.join(5)  # the feeder has stopped writing before its pty closes
     board.stop()
     os.close(master)
     os.close(slave)
