@@ -149,9 +149,15 @@ def main() -> int:
     extrapolated = t20 + slope * (1200.0 - 20.0)
     if "long_run" in two:
         cost, how = two["long_run"]["wall_s"], "measured: one 1200 s simulate_task on a warm worker"
-    else:
+    elif slope > 0.0:
         cost, how = extrapolated, (f"extrapolated (--quick): the line through the 20 s ({t20:.3f} s) and "
                                    f"{dur:g} s ({two['task_runtime_mean_s']:.3f} s) costs")
+    else:
+        # the two costs are closer than the machine's noise (--smoke: 20 s against 25 s): the line would
+        # extrapolate to a negative cost, so the task's cost is scaled in proportion to its duration
+        cost = two["task_runtime_mean_s"] * 1200.0 / dur
+        how = (f"scaled in proportion (--quick): the {dur:g} s task's cost ({two['task_runtime_mean_s']:.3f} s) x "
+               f"1200/{dur:g}; the line through the 20 s cost ({t20:.3f} s) had a slope <= 0 (noise)")
     n_cases = math.prod(YEAR.values())
     overhead_frac = max(two["overhead_pct"], 0.0) / 100.0
     per_case = cost * (1.0 + overhead_frac)
