@@ -38,8 +38,10 @@ browser:
 	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq --no-install-recommends chromium >/dev/null; \
 	fi
 
-# the tests on every core, then the real-time ones alone (their clocks must not share the CPU with the rest)
+# numba's cache filled first (tools/warm_numba.py), then the tests on every core, then the real-time
+# ones alone (their clocks must not share the CPU with the rest)
 test: $(STAMP) browser
+	$(PY) tools/warm_numba.py
 	$(PY) -m pytest -q -n $(NPROC) -m "not realtime" --durations=15
 	$(PY) -m pytest -q -m realtime --durations=15
 
