@@ -40,7 +40,7 @@ from helideck.params import load_preset  # noqa: E402
 
 def ours(design, plant: str, integrator: str, duration: float) -> float:
     times = []
-    orig = T.run_simulate_kernel
+    orig = T.simulate_kernel
 
     def timed(*a):
         t0 = time.perf_counter()
@@ -48,7 +48,7 @@ def ours(design, plant: str, integrator: str, duration: float) -> float:
         times.append(time.perf_counter() - t0)
         return r
 
-    T.run_simulate_kernel = timed
+    T.simulate_kernel = timed
     try:
         spec = T.TrackSpec(roll_rad=math.radians(15), plant=plant, duration_s=duration, integrator=integrator)
         T.run_track(design, spec)  # compile / warm
@@ -56,7 +56,7 @@ def ours(design, plant: str, integrator: str, duration: float) -> float:
         for _ in range(3):
             T.run_track(design, spec)
     finally:
-        T.run_simulate_kernel = orig
+        T.simulate_kernel = orig
     return duration / min(times)
 
 

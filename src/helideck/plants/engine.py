@@ -34,7 +34,7 @@ from helideck.dynamics.rigid import NW_RIGID, rigid_accel, rigid_qdd, rigid_stat
 from helideck.kinematics._kernels import OK, fk_one, ik_one
 
 __all__ = ["PLANT_REDUCED", "PLANT_RIGID", "PLANT_DECOUPLED", "PLANT_FUNCTIONS", "RK4", "SEMI_IMPLICIT_EULER",
-           "simulate_kernel", "run_simulate_kernel", "control_tick", "NW_ENGINE"]
+           "simulate_kernel", "control_tick", "NW_ENGINE"]
 
 PLANT_REDUCED = 0
 PLANT_RIGID = 1
@@ -339,5 +339,3 @@ def simulate_kernel(kind: int, *args):
         raise ValueError(f"plant kind = {kind!r}: one of {sorted(_KERNELS)}") from None
     return kernel(*args)
 
-
-run_simulate_kernel = simulate_kernel  # the name the studies call it by

@@ -21,7 +21,7 @@ import numpy as np
 
 from helideck.control.supervisor import ramp_step
 from helideck.errors import ParameterError, check_positive
-from helideck.plants.engine import RK4, run_simulate_kernel
+from helideck.plants.engine import RK4, simulate_kernel
 from helideck.studies.track import PLANTS, TrackSpec, kernel_setup
 
 __all__ = ["ServoPlant", "servo_plant_for"]
@@ -120,7 +120,7 @@ class ServoPlant:
         args = (self._kind, ks.pp, self.kin._G, ks.gB, self.x, ks.ctrl.kind, ks.ctrl._p, ks.ctrl._s,
                 ks.ap_rec.kind, ks.ap, ks.acs, False, ks.ip, ks.ist, ref, np.zeros((n, 3)), self.t,
                 self.dt, n, RK4, out6, o3[0], o3[1], out6b, o3[2], o3[3], o3[4], flags, x_end)
-        done = run_simulate_kernel(*args)
+        done = simulate_kernel(*args)
         self.x = x_end
         self.t += done * self.dt
         if done < n:  # the platform left its workspace: the drives report a fault, the state stays

@@ -25,7 +25,7 @@ from helideck.errors import ParameterError, check_finite, check_positive
 from helideck.kinematics.exact import ExactKinematics
 from helideck.params.records import Design
 from helideck.plants.engine import (
-    PLANT_DECOUPLED, PLANT_REDUCED, PLANT_RIGID, RK4, SEMI_IMPLICIT_EULER, run_simulate_kernel,
+    PLANT_DECOUPLED, PLANT_REDUCED, PLANT_RIGID, RK4, SEMI_IMPLICIT_EULER, simulate_kernel,
 )
 from helideck.plants.mjcf import DEFAULT_LEGS
 from helideck.plants.result import SimResult
@@ -333,7 +333,7 @@ def run_track(design: Design, spec: TrackSpec, *, reference: np.ndarray | None =
     def segment(k0: int, k1: int, x_start: np.ndarray, pp_seg: np.ndarray) -> tuple[int, np.ndarray]:
         sl = slice(k0, k1)
         x_end = np.empty(6)
-        done = run_simulate_kernel(PLANTS[spec.plant], pp_seg, kin._G, gB, x_start,
+        done = simulate_kernel(PLANTS[spec.plant], pp_seg, kin._G, gB, x_start,
                                ctrl.kind, ctrl._p, ctrl._s, ap_rec.kind, ap, acs,
                                spec.identify, ip, ist,
                                ref[sl], noise[sl], k0 * spec.dt_s, spec.dt_s, k1 - k0,
