@@ -1,6 +1,9 @@
 """MuJoCo virtual prototype: generated models compile, step, match the exact FK, and stay in sync."""
 
+import dataclasses
 import math
+import re
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import mujoco
@@ -20,6 +23,48 @@ ROOT = Path(__file__).resolve().parents[1]
 MODELS = sorted((ROOT / "models").glob("*/scene.xml"))
 
 
+def _numbers(value: str) -> list[float] | None:
+    """The attribute value as a list of numbers, or None if any token is not a number."""
+    try:
+        return [float(t) for t in value.split()] or None
+    except ValueError:
+        return None
+
+
+def mjcf_differences(saved: str, fresh: str, rel: float = 1e-9, abs_: float = 1e-12) -> list[str]:
+    """Where two MJCF texts differ as models: element tree, tags, attribute names and non-numeric values
+    exactly; numeric values (space-separated lists) to ``rel``/``abs_`` (the writer's 10 significant
+    digits can legitimately differ by one last digit = 1e-10 relative across float paths)."""
+    out: list[str] = []
+
+    def walk(a: ET.Element, b: ET.Element, path: str) -> None:
+        here = f"{path}/{a.tag}" + (f"[{a.get('name')}]" if a.get("name") else "")
+        if a.tag != b.tag:
+            out.append(f"{here}: tag {a.tag!r} != {b.tag!r}")
+            return
+        if set(a.attrib) != set(b.attrib):
+            out.append(f"{here}: attributes {sorted(a.attrib)} != {sorted(b.attrib)}")
+        for k in sorted(set(a.attrib) & set(b.attrib)):
+            va, vb = a.attrib[k], b.attrib[k]
+            na, nb = _numbers(va), _numbers(vb)
+            if na is None or nb is None:
+                if va != vb:
+                    out.append(f"{here}@{k}: {va!r} != {vb!r}")
+            elif len(na) != len(nb) or not all(math.isclose(x, y, rel_tol=rel, abs_tol=abs_) for x, y in zip(na, nb)):
+                out.append(f"{here}@{k}: {va!r} != {vb!r}")
+        if (a.text or "").strip() != (b.text or "").strip():
+            out.append(f"{here}: text {a.text!r} != {b.text!r}")
+        ca, cb = list(a), list(b)
+        if [c.tag for c in ca] != [c.tag for c in cb]:
+            out.append(f"{here}: children {[c.tag for c in ca]} != {[c.tag for c in cb]}")
+            return
+        for x, y in zip(ca, cb):
+            walk(x, y, here)
+
+    walk(ET.fromstring(saved), ET.fromstring(fresh), "")
+    return out
+
+
 def test_every_preset_has_a_saved_model():
     assert {p.parent.name for p in MODELS} == set(available_presets())
 
@@ -34,7 +79,72 @@ def test_saved_model_compiles_steps_and_is_in_sync(scene):
     assert m.neq == 3 and m.nu == 3 and m.nsensor == 12
     assert m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT  # contacts off
     fresh = build_mjcf(load_preset(scene.parent.name))
-    assert (scene.parent / "helideck.xml").read_text() == fresh, "run scripts/generate_models.py"
+    diffs = mjcf_differences((scene.parent / "helideck.xml").read_text(), fresh)
+    assert not diffs, "out of sync, run scripts/generate_models.py:\n" + "\n".join(diffs[:20])
+
+
+def _bump(text: str, old: str, new: str) -> str:
+    assert text.count(old) >= 1, old
+    return text.replace(old, new, 1)
+
+
+def test_sync_check_reports_real_changes():
+    """The in-sync comparison can fail: a 1e-6 relative change of one number, a tiny non-zero where a
+    zero was, and structure changes are reported; a last-digit (1e-10) change is not."""
+    ref = build_mjcf(load_preset("prototype"))
+    assert mjcf_differences(ref, ref) == []
+    m = re.search(r'(<site name="leg1_tip" pos="[^"]* )(\S+)"', ref)  # the tip's height
+    z = float(m.group(2))
+    assert z > 0.1
+    moved = _bump(ref, m.group(0), f'{m.group(1)}{z * (1 + 1e-6):.10g}"')
+    d = mjcf_differences(ref, moved)
+    assert len(d) == 1 and "leg1_tip" in d[0] and "@pos" in d[0]
+    assert mjcf_differences(ref, _bump(ref, m.group(0), f'{m.group(1)}{z * (1 + 1e-10):.12g}"')) == []
+    assert mjcf_differences(ref, _bump(ref, 'axis="0 1 0"', 'axis="1e-9 1 0"'))  # a zero that is not one
+    # structure: a removed element, a renamed element, an extra attribute, a changed name, a non-number
+    assert any("children" in e for e in mjcf_differences(ref, _bump(ref, '      <site name="imu" pos="0 0 0"/>\n', "")))
+    assert mjcf_differences(ref, _bump(ref, "<gyro ", "<accelerometer "))
+    assert any("attributes" in e for e in mjcf_differences(ref, _bump(ref, 'gear="1"', 'gear="1" ctrlrange="-1 1"')))
+    assert mjcf_differences(ref, _bump(ref, 'site1="leg1_tip"', 'site1="leg2_tip"'))
+    assert mjcf_differences(ref, _bump(ref, 'integrator="implicitfast"', 'integrator="RK4"'))
+    assert mjcf_differences(ref, _bump(ref, 'range="', 'range="0 '))  # a number more
+
+
+def _ulp_bumped(design, sign: int):
+    """``design`` with every input length and angle moved by about 1e-16 relative (one or two ulps)."""
+    f = 1.0 + sign * 2.0 ** -52
+    g, lim = design.geometry, design.limits
+    geo = dataclasses.replace(g, base_radius_m=g.base_radius_m * f, platform_radius_m=g.platform_radius_m * f,
+                              home_height_m=g.home_height_m * f, theta_rad=g.theta_rad * f,
+                              deck_radius_m=g.deck_radius_m * f)
+    lims = dataclasses.replace(lim, retracted_length_m=lim.retracted_length_m * f, stroke_m=lim.stroke_m * f)
+    return dataclasses.replace(design, geometry=geo, limits=lims)
+
+
+@pytest.mark.parametrize("name", available_presets())
+def test_round_off_in_the_inputs_gives_identical_text(name):
+    """Round-off-sized input changes (as another CPU's float path would make) leave the text byte-identical:
+    computed zeros snap to 0, and 10 significant digits absorb last-bit noise; no '-0', no 1e-17 junk."""
+    d = load_preset(name)
+    ref = build_mjcf(d)
+    for sign in (1, -1):
+        bumped = _ulp_bumped(d, sign)
+        assert bumped.geometry.base_radius_m != d.geometry.base_radius_m
+        assert build_mjcf(bumped) == ref
+    tokens = re.findall(r'="([^"]*)"', ref)
+    nums = [t for v in tokens if _numbers(v) for t in v.split()]
+    assert "-0" not in nums
+    assert all(float(t) == 0.0 or abs(float(t)) >= 1e-9 for t in nums)
+    assert all(len(re.sub(r"e.*|[-.]", "", t).lstrip("0")) <= 10 for t in nums)
+
+
+def test_number_format():
+    from helideck.plants.mjcf import _n, _v
+
+    assert _n(-0.0) == "0" and _n(-4e-19) == "0" and _n(1e-13) == "0" and _n(1e-9) == "1e-09"
+    assert _n(0.98343787417512) == "0.9834378742" and _n(-1.5296828699999) == "-1.52968287"
+    assert _v([6.123233995736766e-17, 1.0, -0.0]) == "0 1 0"
+    assert _v([1e4, 5e-9, 1.0]) == "10000 0 1"  # snap relative to the vector's magnitude above 1
 
 
 @pytest.mark.parametrize("name", ["prototype", "conventional"])

@@ -15,7 +15,7 @@
     <body name="base">
       <geom name="base_plate" type="cylinder" size="0.55143 0.01" pos="0 0 -0.01" rgba="0.3 0.3 0.35 1"/>
       <body name="leg1_cylinder" pos="0.5013 0 0">
-        <joint name="revolute1" type="hinge" axis="6.12323399574e-17 1 0" damping="0"/>
+        <joint name="revolute1" type="hinge" axis="0 1 0" damping="0"/>
         <inertial pos="0 0 0.15" mass="1" diaginertia="0.0275 0.0275 0.0275"/>
         <geom type="capsule" fromto="0 0 0 0 0 0.23155" size="0.03" mass="0"/>
         <body name="leg1_rod">
@@ -25,8 +25,8 @@
           <site name="leg1_tip" pos="0 0 0.6131"/>
         </body>
       </body>
-      <body name="leg2_cylinder" pos="-0.25065 -0.434138534917 0">
-        <joint name="revolute2" type="hinge" axis="0.866025403784 -0.5 0" damping="0"/>
+      <body name="leg2_cylinder" pos="-0.25065 -0.4341385349 0">
+        <joint name="revolute2" type="hinge" axis="0.8660254038 -0.5 0" damping="0"/>
         <inertial pos="0 0 0.15" mass="1" diaginertia="0.0275 0.0275 0.0275"/>
         <geom type="capsule" fromto="0 0 0 0 0 0.23155" size="0.03" mass="0"/>
         <body name="leg2_rod">
@@ -36,8 +36,8 @@
           <site name="leg2_tip" pos="0 0 0.6131"/>
         </body>
       </body>
-      <body name="leg3_cylinder" pos="-0.25065 0.434138534917 0">
-        <joint name="revolute3" type="hinge" axis="-0.866025403784 -0.5 0" damping="0"/>
+      <body name="leg3_cylinder" pos="-0.25065 0.4341385349 0">
+        <joint name="revolute3" type="hinge" axis="-0.8660254038 -0.5 0" damping="0"/>
         <inertial pos="0 0 0.15" mass="1" diaginertia="0.0275 0.0275 0.0275"/>
         <geom type="capsule" fromto="0 0 0 0 0 0.23155" size="0.03" mass="0"/>
         <body name="leg3_rod">
@@ -50,11 +50,11 @@
     </body>
     <body name="platform" pos="0 0 0.6131" quat="1 0 0 0">
       <freejoint name="platform_free"/>
-      <inertial pos="0 0 0.01" mass="8.9" fullinertia="0.559442927 0.559442927 1.11829252 0 0 0"/>
+      <inertial pos="0 0 0.01" mass="8.9" fullinertia="0.5594429269 0.5594429269 1.11829252 0 0 0"/>
       <geom name="deck" type="cylinder" size="0.5013 0.01" pos="0 0 0.01" mass="0" rgba="0.75 0.55 0.3 1"/>
       <site name="platform_b1" pos="0.5013 0 0"/>
-      <site name="platform_b2" pos="-0.25065 -0.434138534917 0"/>
-      <site name="platform_b3" pos="-0.25065 0.434138534917 0"/>
+      <site name="platform_b2" pos="-0.25065 -0.4341385349 0"/>
+      <site name="platform_b3" pos="-0.25065 0.4341385349 0"/>
       <site name="imu" pos="0 0 0"/>
     </body>
   </worldbody>

@@ -15,7 +15,7 @@
     <body name="base">
       <geom name="base_plate" type="cylinder" size="2.20572 0.01" pos="0 0 -0.01" rgba="0.3 0.3 0.35 1"/>
       <body name="leg1_cylinder" pos="2.0052 0 0">
-        <joint name="revolute1" type="hinge" axis="6.12323399574e-17 1 0" damping="0"/>
+        <joint name="revolute1" type="hinge" axis="0 1 0" damping="0"/>
         <inertial pos="0 0 0.15" mass="1" diaginertia="0.0275 0.0275 0.0275"/>
         <geom type="capsule" fromto="0 0 0 0 0 1.475" size="0.03" mass="0"/>
         <body name="leg1_rod">
@@ -25,7 +25,7 @@
           <site name="leg1_tip" pos="0 0 4.2"/>
         </body>
       </body>
-      <body name="leg2_cylinder" pos="-1.0026 -1.73655413967 0">
+      <body name="leg2_cylinder" pos="-1.0026 -1.73655414 0">
         <joint name="revolute2" type="hinge" axis="1 0 0" damping="0"/>
         <inertial pos="0 0 0.15" mass="1" diaginertia="0.0275 0.0275 0.0275"/>
         <geom type="capsule" fromto="0 0 0 0 0 1.475" size="0.03" mass="0"/>
@@ -36,8 +36,8 @@
           <site name="leg2_tip" pos="0 0 4.2"/>
         </body>
       </body>
-      <body name="leg3_cylinder" pos="-1.0026 1.73655413967 0">
-        <joint name="revolute3" type="hinge" axis="-1 1.22464679915e-16 0" damping="0"/>
+      <body name="leg3_cylinder" pos="-1.0026 1.73655414 0">
+        <joint name="revolute3" type="hinge" axis="-1 0 0" damping="0"/>
         <inertial pos="0 0 0.15" mass="1" diaginertia="0.0275 0.0275 0.0275"/>
         <geom type="capsule" fromto="0 0 0 0 0 1.475" size="0.03" mass="0"/>
         <body name="leg3_rod">
@@ -50,11 +50,11 @@
     </body>
     <body name="platform" pos="0 0 4.2" quat="1 0 0 0">
       <freejoint name="platform_free"/>
-      <inertial pos="0 0 0.01" mass="8.9" fullinertia="8.94663683 8.94663683 17.8926803 0 0 0"/>
+      <inertial pos="0 0 0.01" mass="8.9" fullinertia="8.946636831 8.946636831 17.89268033 0 0 0"/>
       <geom name="deck" type="cylinder" size="2.5 0.01" pos="0 0 0.01" mass="0" rgba="0.75 0.55 0.3 1"/>
       <site name="platform_b1" pos="2.0052 0 0"/>
-      <site name="platform_b2" pos="-1.0026 -1.73655413967 0"/>
-      <site name="platform_b3" pos="-1.0026 1.73655413967 0"/>
+      <site name="platform_b2" pos="-1.0026 -1.73655414 0"/>
+      <site name="platform_b3" pos="-1.0026 1.73655414 0"/>
       <site name="imu" pos="0 0 0"/>
     </body>
   </worldbody>

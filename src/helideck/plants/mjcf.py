@@ -21,6 +21,7 @@ The slide position is the extension from the home length: ``l_i = l_home_i + qpo
 
 from __future__ import annotations
 
+import decimal
 import math
 from dataclasses import dataclass, field
 from xml.sax.saxutils import quoteattr
@@ -91,8 +92,47 @@ def platform_quat(pose: np.ndarray) -> np.ndarray:
     return q
 
 
+#: Number format of every value the generator writes (and so of the committed models/): machine-
+#: independent text. Values come from trigonometry and linear algebra whose last bits differ between
+#: CPUs, libms and BLAS paths (~1e-16 relative; a computed zero can be +-1e-17 .. 1e-19 or -0.0).
+#: * Precision: 10 significant digits, rounded in two steps: first to :data:`GUARD_DIGITS` = 13 digits
+#:   (``%.13g``), which removes float noise (~1e-16 relative, a few ulps; the guard step is 1e-13, so
+#:   noise up to ~200 ulps vanishes), then that decimal to 10 digits, ties to even (``decimal``). The guard
+#:   step matters because values computed from the presets' short decimals are often exact decimals that
+#:   sit on a 10-digit tie (0.5 * 8.9 * 0.5013^2 = 1.1182925205): direct ``%.10g`` rounds the double just
+#:   below or above the tie, i.e. machine-dependently; the guard makes it exactly the tie, rounded one
+#:   way. For other values noise can still flip the last digit only within ~1e-16 of a tie (odds ~1e-6
+#:   per number). 10 digits are 1e-10 relative, i.e. 0.5 nm on a 5 m model, far below anything MuJoCo
+#:   resolves.
+#: * Zero snap: ``|x| < SNAP_ABS * max(1, |largest component of the same vector|)`` is written as ``0``:
+#:   an absolute 1e-12 (m, or the value's unit) for metre-scale models, relative 1e-12 for vectors of
+#:   larger magnitude. Round-off is ~1e-16 x the length scale, so it always snaps; the smallest deliberate
+#:   value written (the 1e-9 kg m^2 inertia floor) stays well above it.
+#: * ``-0`` is never written (negative zero, or a negative value that snaps or rounds to zero, is ``0``).
+DIGITS = 10
+GUARD_DIGITS = 13
+SNAP_ABS = 1e-12
+_CTX = decimal.Context(prec=DIGITS, rounding=decimal.ROUND_HALF_EVEN)
+
+
+def _n(x, tol: float = SNAP_ABS) -> str:
+    """One number in the generator's format (see :data:`DIGITS`, :data:`SNAP_ABS`)."""
+    x = float(x)
+    if not math.isfinite(x):
+        return repr(x)
+    if abs(x) < tol:
+        return "0"
+    r = float(_CTX.create_decimal(f"{x:.{GUARD_DIGITS}g}"))  # the 10-digit decimal, as the nearest double
+    s = f"{r:.{DIGITS}g}"  # prints that decimal exactly (10 < 15 digits round-trip)
+    return "0" if s in ("-0", "0") else s
+
+
 def _v(a) -> str:
-    return " ".join(f"{float(x):.12g}" for x in np.ravel(a))
+    """A vector in the generator's format; zero snap relative to its largest component (floor 1)."""
+    v = np.ravel(np.asarray(a, dtype=float))
+    big = float(np.max(np.abs(v[np.isfinite(v)]), initial=0.0))
+    tol = SNAP_ABS * max(1.0, big)
+    return " ".join(_n(x, tol) for x in v)
 
 
 #: Full-scale gear data used by :meth:`GearModel.for_helicopter` (AS565 Panther class). The thesis gives
@@ -198,22 +238,22 @@ def _gear_xml(gm: GearModel, deck_top_z: float, P0: np.ndarray, w) -> None:
     w(f'    <body name="helicopter" pos="{_v([x0, y0, z0])}" '
       f'quat="{_v([math.cos(gm.heading_rad / 2), 0, 0, math.sin(gm.heading_rad / 2)])}">')
     w('      <freejoint name="heli_free"/>')
-    w(f'      <inertial pos="{_v(cg)}" mass="{m:.9g}" diaginertia="{Ixx:.9g} {Iyy:.9g} {Izz:.9g}"/>')
-    w(f'      <geom type="box" size="{0.5 * h.wheelbase_m:.6g} {0.25 * h.track_m:.6g} {0.02 * h.wheelbase_m / 0.728:.6g}" '
+    w(f'      <inertial pos="{_v(cg)}" mass="{_n(m)}" diaginertia="{_n(Ixx)} {_n(Iyy)} {_n(Izz)}"/>')
+    w(f'      <geom type="box" size="{_n(0.5 * h.wheelbase_m)} {_n(0.25 * h.track_m)} {_n(0.02 * h.wheelbase_m / 0.728)}" '
       f'pos="{_v(cg)}" mass="0" rgba="0.2 0.35 0.2 1"/>')
     for j, name in enumerate(("FL", "FR", "RL", "RR")):
         p = pts[j]
-        w(f'      <geom type="capsule" fromto="{_v([p[0], p[1], r])} {_v(cg)}" size="{0.3 * r:.6g}" mass="0" '
+        w(f'      <geom type="capsule" fromto="{_v([p[0], p[1], r])} {_v(cg)}" size="{_n(0.3 * r)}" mass="0" '
           'rgba="0.25 0.25 0.25 1"/>')
         w(f'      <body name="strut_{name}" pos="{_v([p[0], p[1], r])}">')
-        w(f'        <joint name="oleo_{name}" type="slide" axis="0 0 1" range="{-0.02 * gm.strut_stroke_m:.6g} {gm.strut_stroke_m:.6g}" '
-          f'stiffness="{gm.strut_stiffness_N_m:.9g}" springref="0" damping="{gm.strut_damping_N_s_m:.9g}"/>')
+        w(f'        <joint name="oleo_{name}" type="slide" axis="0 0 1" range="{_n(-0.02 * gm.strut_stroke_m)} {_n(gm.strut_stroke_m)}" '
+          f'stiffness="{_n(gm.strut_stiffness_N_m)}" springref="0" damping="{_n(gm.strut_damping_N_s_m)}"/>')
         Iu = 0.4 * mu * r * r
-        w(f'        <inertial pos="0 0 0" mass="{mu:.9g}" diaginertia="{Iu:.9g} {Iu:.9g} {Iu:.9g}"/>')
-        w(f'        <geom name="tyre_{name}" type="sphere" size="{r:.6g}" contype="1" conaffinity="1" '
-          f'condim="3" friction="0.8 0.005 0.0001" solref="{-gm.tyre_stiffness_N_m:.9g} {-gm.tyre_damping_N_s_m:.9g}" '
+        w(f'        <inertial pos="0 0 0" mass="{_n(mu)}" diaginertia="{_n(Iu)} {_n(Iu)} {_n(Iu)}"/>')
+        w(f'        <geom name="tyre_{name}" type="sphere" size="{_n(r)}" contype="1" conaffinity="1" '
+          f'condim="3" friction="0.8 0.005 0.0001" solref="{_n(-gm.tyre_stiffness_N_m)} {_n(-gm.tyre_damping_N_s_m)}" '
           'mass="0" rgba="0.1 0.1 0.1 1"/>')
-        w(f'        <site name="tyre_site_{name}" type="sphere" size="{1.05 * r:.6g}"/>')
+        w(f'        <site name="tyre_site_{name}" type="sphere" size="{_n(1.05 * r)}"/>')
         w('      </body>')
     w('    </body>')
 
@@ -240,7 +280,7 @@ def build_mjcf(design: Design, body: RigidBody | None = None, legs: LegInertia |
     w = out.append
     w(f'<mujoco model={quoteattr("helideck-" + design.name)}>')
     w('  <compiler angle="radian" autolimits="true"/>')
-    w(f'  <option timestep="{o.timestep_s:.9g}" gravity="0 0 {-o.gravity_m_s2:.9g}" integrator="{o.integrator}">')
+    w(f'  <option timestep="{_n(o.timestep_s)}" gravity="0 0 {_n(-o.gravity_m_s2)}" integrator="{o.integrator}">')
     if gear is None:
         w('    <flag contact="disable"/>')
     w('  </option>')
@@ -261,7 +301,7 @@ def build_mjcf(design: Design, body: RigidBody | None = None, legs: LegInertia |
         w('      <inertial pos="0 0 0" mass="1000" diaginertia="100 100 100"/>')
     else:
         w('    <body name="base">')
-    w(f'      <geom name="base_plate" type="cylinder" size="{1.1 * g.base_radius_m:.6g} 0.01" pos="0 0 -0.01" '
+    w(f'      <geom name="base_plate" type="cylinder" size="{_n(1.1 * g.base_radius_m)} 0.01" pos="0 0 -0.01" '
       f'rgba="0.3 0.3 0.35 1"/>')
     for i in range(3):
         a = g.a_B[i]
@@ -272,16 +312,16 @@ def build_mjcf(design: Design, body: RigidBody | None = None, legs: LegInertia |
         # LegInertia guarantees I_A >= m d^2
         I_com = max(legs.housing_inertia_kg_m2 - hm * legs.housing_com_m ** 2, 1e-9)
         w(f'      <body name="leg{i + 1}_cylinder" pos="{_v(a)}">')
-        w(f'        <joint name="revolute{i + 1}" type="hinge" axis="{_v(u)}" damping="{o.hinge_damping_N_m_s:.6g}"/>')
-        w(f'        <inertial pos="{_v(legs.housing_com_m * s0)}" mass="{hm:.9g}" '
-          f'diaginertia="{I_com:.9g} {I_com:.9g} {I_com:.9g}"/>')
-        w(f'        <geom type="capsule" fromto="0 0 0 {_v(0.5 * lo * s0)}" size="{o.leg_radius_m:.6g}" mass="0"/>')
+        w(f'        <joint name="revolute{i + 1}" type="hinge" axis="{_v(u)}" damping="{_n(o.hinge_damping_N_m_s)}"/>')
+        w(f'        <inertial pos="{_v(legs.housing_com_m * s0)}" mass="{_n(hm)}" '
+          f'diaginertia="{_n(I_com)} {_n(I_com)} {_n(I_com)}"/>')
+        w(f'        <geom type="capsule" fromto="0 0 0 {_v(0.5 * lo * s0)}" size="{_n(o.leg_radius_m)}" mass="0"/>')
         w(f'        <body name="leg{i + 1}_rod">')
-        w(f'          <joint name="slide{i + 1}" type="slide" axis="{_v(s0)}" range="{lo - lh[i]:.9g} {hi - lh[i]:.9g}" '
-          f'solreflimit="{max(0.005, 2 * o.timestep_s):.6g} 1" damping="{o.slide_damping_N_s_m:.6g}"/>')
+        w(f'          <joint name="slide{i + 1}" type="slide" axis="{_v(s0)}" range="{_n(lo - lh[i])} {_n(hi - lh[i])}" '
+          f'solreflimit="{_n(max(0.005, 2 * o.timestep_s))} 1" damping="{_n(o.slide_damping_N_s_m)}"/>')
         rm = legs.rod_mass_kg
-        w(f'          <inertial pos="{_v(lh[i] * s0)}" mass="{rm:.9g}" diaginertia="1e-9 1e-9 1e-9"/>')
-        w(f'          <geom type="capsule" fromto="{_v(0.45 * lo * s0)} {_v(lh[i] * s0)}" size="{0.6 * o.leg_radius_m:.6g}" '
+        w(f'          <inertial pos="{_v(lh[i] * s0)}" mass="{_n(rm)}" diaginertia="1e-9 1e-9 1e-9"/>')
+        w(f'          <geom type="capsule" fromto="{_v(0.45 * lo * s0)} {_v(lh[i] * s0)}" size="{_n(0.6 * o.leg_radius_m)}" '
           f'mass="0" rgba="0.8 0.8 0.85 1"/>')
         w(f'          <site name="leg{i + 1}_tip" pos="{_v(lh[i] * s0)}"/>')
         w('        </body>')
@@ -289,11 +329,11 @@ def build_mjcf(design: Design, body: RigidBody | None = None, legs: LegInertia |
     w('    </body>')
     w(f'    <body name="platform" pos="{_v(P0)}" quat="{_v(q0)}">')
     w('      <freejoint name="platform_free"/>')
-    w(f'      <inertial pos="{_v(body.c)}" mass="{body.mass_kg:.9g}" '
-      f'fullinertia="{I[0, 0]:.9g} {I[1, 1]:.9g} {I[2, 2]:.9g} {I[0, 1]:.9g} {I[0, 2]:.9g} {I[1, 2]:.9g}"/>')
+    w(f'      <inertial pos="{_v(body.c)}" mass="{_n(body.mass_kg)}" '
+      f'fullinertia="{_v([I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]])}"/>')
     deck_contact = ' contype="1" conaffinity="1"' if gear is not None else ""
-    w(f'      <geom name="deck" type="cylinder" size="{g.deck_radius_m:.6g} {0.5 * o.platform_thickness_m:.6g}" '
-      f'pos="0 0 {0.5 * o.platform_thickness_m:.6g}" mass="0" rgba="0.75 0.55 0.3 1"{deck_contact}/>')
+    w(f'      <geom name="deck" type="cylinder" size="{_n(g.deck_radius_m)} {_n(0.5 * o.platform_thickness_m)}" '
+      f'pos="0 0 {_n(0.5 * o.platform_thickness_m)}" mass="0" rgba="0.75 0.55 0.3 1"{deck_contact}/>')
     for i in range(3):
         w(f'      <site name="platform_b{i + 1}" pos="{_v(g.b_P[i])}"/>')
     w('      <site name="imu" pos="0 0 0"/>')
@@ -310,11 +350,11 @@ def build_mjcf(design: Design, body: RigidBody | None = None, legs: LegInertia |
     w('  </equality>')
     w('  <actuator>')
     for i in range(3):
-        frs = f' forcerange="{-fr:.9g} {fr:.9g}"' if fr else ""
+        frs = f' forcerange="{_n(-fr)} {_n(fr)}"' if fr else ""
         if o.actuator == "motor":
             w(f'    <motor name="act{i + 1}" joint="slide{i + 1}" gear="1"{frs}/>')
         else:
-            w(f'    <position name="act{i + 1}" joint="slide{i + 1}" kp="{o.position_kp_N_m:.9g}"{frs}/>')
+            w(f'    <position name="act{i + 1}" joint="slide{i + 1}" kp="{_n(o.position_kp_N_m)}"{frs}/>')
     w('  </actuator>')
     w('  <sensor>')
     for i in range(3):
