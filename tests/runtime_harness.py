@@ -40,7 +40,8 @@ def _drop_none(d):
 
 
 def config(tmp_path: Path, **over) -> dict:
-    c = {"runtime": {"rate_hz": 200.0, "scenario": calm_scenario(tmp_path), "commands": ["HOME", "START"], "fade_s": 2.0},
+    c = {"runtime": {"rate_hz": 200.0, "scenario": calm_scenario(tmp_path), "commands": ["HOME", "START"], "fade_s": 2.0,
+                     "control_key_file": str(tmp_path / "control.key")},
          "mru": {"url": "udp://127.0.0.1:9"},
          "drives": {"url": "modbus://127.0.0.1:9", "watchdog_ms": 100, "timeout_ms": 20.0},
          "supervisor": {"hold_s": 0.3, "recover_s": 0.5},
@@ -115,16 +116,123 @@ class Rig:
         return open_recording(self.cfg.record.folder)
 
 
+class LockstepRig:
+    """The runtime in lockstep with its peers on a virtual clock (issue 15): the simulated drives'
+    model (:class:`LockstepDrives`, the same servo, register map and watchdog as ``SimDrives``) and the
+    MRU stream (:class:`ScheduledMru`, the same decoder and classifier as the UDP receiver, fed from
+    the same fault-injected schedule) advance only when the loop waits for its next deadline. A run is
+    deterministic and does not depend on the machine's load: the functional tests (states, latching,
+    faults, MRU loss, set-points) run on it. ``script`` entries ``(t_or_predicate, action)`` fire once each,
+    in order, at most one a tick, from the loop's ``on_tick`` (``t`` in seconds from the loop's start)."""
+
+    def __init__(self, tmp_path: Path, *, plan: FaultPlan = FaultPlan(), duration_s: float = 12.0,
+                 samples_hook=None, drives_offset_m: float = 0.0, cfg: dict | None = None, mru_delay_s: float = 0.0,
+                 v_max: float | None = None, a_max: float = 30.0, key: bytes | None = None) -> None:
+        from helideck.io.drives import LockstepDrives
+        from helideck.io.mru_udp import ScheduledMru
+        from helideck.io.runtime import VirtualClock
+
+        self.cfg = runtime_config_from_mapping(cfg or config(tmp_path))
+        self.clock = VirtualClock()
+        self.key = key if key is not None else bytes(range(32))
+        self.rt = Runtime(self.cfg, clock=self.clock, control_key=self.key)
+        home, lim = self.rt.home, self.rt.design.limits
+        self.sd = SimDrives(initial_m=tuple(home + drives_offset_m), v_max=v_max or self.rt.v_max, a_max=a_max,
+                            lo_m=lim.leg_min_m, hi_m=lim.leg_max_m, dt_s=0.001)
+        self.bus = LockstepDrives(self.sd, self.clock)
+        samples, _ = scenario_mru_samples(self.cfg.scenario, duration_s + 5.0)
+        if samples_hook is not None:
+            samples = samples_hook(samples)
+        self.schedule = encode_stream(samples, "tss1", plan)
+        self.t_mru0 = self.clock.now() + mru_delay_s
+        m = self.cfg.mru
+        self.rx = ScheduledMru(self.schedule, "tss1", t0=self.t_mru0, stale_s=m.stale_s, frozen_n=m.frozen_n)
+        self.rt._mru, self.rt._drives = self.rx, self.bus
+        self.duration_s = duration_s
+        self.script: list = []
+        self.each_tick: list = []  # called every tick
+        self.log: list = []  # (t, what) of every script entry that fired
+        self.summary = None
+
+    def at(self, when, action) -> "LockstepRig":
+        self.script.append((when, action))
+        return self
+
+    def _on_tick(self, rt, now) -> None:
+        for fn in self.each_tick:
+            fn(self)
+        if self.script:  # at most one entry a tick: what it sent is read by the next tick
+            when, action = self.script[0]
+            due = (now - rt._t0 >= when) if isinstance(when, (int, float)) else bool(when(self))
+            if not due:
+                return
+            self.script.pop(0)
+            self.log.append((now, action))
+            action(self)
+
+    def run(self) -> dict:
+        self.summary = self.rt.run(self.duration_s, on_tick=self._on_tick)
+        return self.summary
+
+    def state(self) -> str:
+        return self.rt.sup.state.value
+
+    def in_state(self, *states):
+        return lambda rig: rig.state() in states
+
+    def send(self, cmd: str, role: str = "operator", **fields) -> None:
+        """A signed command to the control port (answered at the next tick)."""
+        from helideck.io.control_msg import ClientSession
+
+        if not hasattr(self, "_sess"):
+            self._sess = {}
+            self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            self._sock.bind(("127.0.0.1", 0))
+        s = self._sess.setdefault(role, ClientSession(self.key, f"test-{role}", role))
+        self._sock.sendto(s.message(cmd, **fields), ("127.0.0.1", self.cfg.runtime.control_port))
+
+    def answers(self) -> list[dict]:
+        """Every signed answer received so far."""
+        from helideck.io.control_msg import verify
+
+        out = []
+        self._sock.setblocking(False)
+        while True:
+            try:
+                d = self._sock.recv(65536)
+            except (BlockingIOError, InterruptedError):
+                return out
+            out.append(json.loads(verify(self.key, d)))
+
+    def recording(self):
+        from helideck.io.recorder import open_recording
+
+        return open_recording(self.cfg.record.folder)
+
+
 def codes(rec) -> list[str]:
     return [e["code"] for e in rec.events]
 
 
-def send_command(port: int, cmd: str, timeout_s: float = 2.0) -> dict:
-    """An operator command to a runtime's control port; its answer."""
+_SESSIONS: dict = {}
+
+
+def send_command(port: int, cmd: str, timeout_s: float = 2.0, *, key: bytes | str | Path, role: str = "operator",
+                 **fields) -> dict:
+    """A signed operator command to a runtime's control port (``key``: the key or its file); its
+    verified answer."""
+    from helideck.io.control_msg import ClientSession, load_key
+
+    k = key if isinstance(key, bytes) else load_key(key)
+    sess = _SESSIONS.setdefault((k, role), ClientSession(k, f"test-{role}", role))
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
         s.settimeout(timeout_s)
-        s.sendto(json.dumps({"cmd": cmd}).encode(), ("127.0.0.1", port))
-        return json.loads(s.recv(4096).decode())
+        s.sendto(sess.message(cmd, **fields), ("127.0.0.1", port))
+        while True:
+            a = sess.answer(s.recv(65536))
+            if a.get("ctr") == sess.ctr and a.get("sid") == sess.sid:
+                return a
 
 
 def free_port(kind=socket.SOCK_DGRAM) -> int:

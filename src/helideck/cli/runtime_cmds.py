@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import sys
 from typing import Annotated, Optional
 
 import typer
@@ -133,7 +134,13 @@ def run_cmd(
     rt = Runtime(cfg)
     signal.signal(signal.SIGTERM, lambda *a: rt.request_exit())
     signal.signal(signal.SIGINT, lambda *a: rt.request_exit())
-    summary = rt.run(duration)
+    from helideck.io.runtime import RuntimeFatalError
+
+    try:
+        summary = rt.run(duration)
+    except RuntimeFatalError as exc:  # the fail-safe path ran: one line, exit 3 (2 is bad input)
+        sys.stderr.write(f"error: {exc}\n")
+        raise typer.Exit(3) from None
     if as_json:
         _emit(summary)
         return

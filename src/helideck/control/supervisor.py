@@ -23,8 +23,12 @@ States (:class:`State`)::
   talking, no drive fault) and then HOME and START: RESET goes to OFF.
 * **MRU stale or invalid** while compensating: HOLD (the legs hold their last reference for
   ``hold_s``, then ramp to neutral within the velocity and acceleration limits, :func:`ramp_step`).
-  A good MRU for ``recover_s`` returns to COMPENSATING on its own (the operator's START stands until a
-  stop).
+  With ``mru_recovery="rearm"`` (the default, REFERENCES.md A1: no auto-resume) the MRU's return is
+  announced (``MRU_BACK``) once it has been good for ``recover_s`` and the operator's START resumes
+  compensation (with its fade-in); with ``"auto"`` it returns to COMPENSATING on its own.
+* **External trips** (:meth:`Supervisor.trip`: the runtime's loop watchdog, a fatal error) latch a
+  stop like a limit; :meth:`Supervisor.restore_latch` starts a supervisor latched (FAULT) with the
+  causes a previous run persisted: a restart never moves before an authorised RESET.
 * **Operator HOLD** (the console's lease lost, or the operator's HOLD) from COMPENSATING or SETPOINT:
   HOLD that holds the position until the operator's START (compensation, with its fade-in), SETPOINT
   or HOME (back to neutral); it never resumes on its own.
@@ -115,6 +119,7 @@ class SupervisorConfig:
     hold_s: float = 0.5
     recover_s: float = 1.0
     stopped_speed_m_s: float = 1e-3
+    mru_recovery: str = "rearm"
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.drive_watchdog_s) and self.drive_watchdog_s > 0):
@@ -130,6 +135,8 @@ class SupervisorConfig:
         check_positive("hold_s", self.hold_s, strict=False)
         check_positive("recover_s", self.recover_s, strict=False)
         check_positive("stopped_speed_m_s", self.stopped_speed_m_s)
+        if self.mru_recovery not in ("rearm", "auto"):
+            raise ParameterError("mru_recovery", self.mru_recovery, "'rearm' or 'auto'")
 
 
 @dataclass(frozen=True)
@@ -182,6 +189,21 @@ class Supervisor:
         self._mru_good_since: float | None = None
         self._operator_hold = False
         self._warned: set = set()
+        self._mru_back = False  # rearm: the MRU is good again after a loss, START resumes
+
+    def trip(self, t: float, code: str, text: str, *, fault: bool = True) -> list:
+        """Latch a stop from outside the state machine (the loop watchdog, a fatal error); its events."""
+        events: list = []
+        if code not in self.latch_causes:
+            self._trip(float(t), code, text, events, fault=fault)
+        return events
+
+    def restore_latch(self, t: float, causes, text: str) -> list:
+        """Start latched in FAULT with ``causes`` (a previous run's persisted latch); its events."""
+        events: list = []
+        self._latch = _Latch(causes=[str(c) for c in causes], fault=True)
+        self._go(State.FAULT, float(t), "RESTART_LATCHED", text, "fault", events)
+        return events
 
     # ------------------------------------------------------------------------------------------ helpers
     @property
@@ -196,6 +218,7 @@ class Supervisor:
         events.append(Event(t, code, text, self.state.value, new.value, severity))
         if new is not State.HOLD:
             self._operator_hold = False
+            self._mru_back = False
         self.state = new
 
     def _trip(self, t: float, code: str, text: str, events: list, *, fault: bool) -> None:
@@ -306,9 +329,10 @@ class Supervisor:
                     events.append(Event(t, "HOME_IGNORED", f"home ignored in {self.state.value}", self.state.value,
                                         self.state.value, "info"))
             elif c is Command.START:
-                if self.state in (State.READY, State.SETPOINT) or (self.state is State.HOLD and self._operator_hold):
+                if self.state in (State.READY, State.SETPOINT) or (self.state is State.HOLD and (self._operator_hold or self._mru_back)):
                     if x.mru_ok:
                         self._mru_good_since = t
+                        self._mru_back = False
                         self._operator_hold = False
                         self._go(State.COMPENSATING, t, "START", "compensating", "info", events)
                     else:
@@ -323,15 +347,25 @@ class Supervisor:
         elif self.state is State.COMPENSATING and not x.mru_ok:
             self._hold_since = t
             self._mru_good_since = None
+            self._mru_back = False
             self._go(State.HOLD, t, "MRU_LOST", "MRU stale or invalid: hold, then ramp to neutral", "warning", events)
         elif self.state is State.HOLD and not self._operator_hold:
             if x.mru_ok:
                 if self._mru_good_since is None:
                     self._mru_good_since = t
-                if t - self._mru_good_since >= self.config.recover_s:
-                    self._go(State.COMPENSATING, t, "MRU_BACK", "MRU good again: compensating", "info", events)
+                if t - self._mru_good_since >= self.config.recover_s and not self._mru_back:
+                    if self.config.mru_recovery == "auto":
+                        self._go(State.COMPENSATING, t, "MRU_BACK", "MRU good again: compensating", "info", events)
+                    else:
+                        self._mru_back = True
+                        events.append(Event(t, "MRU_BACK", "MRU good again: START to resume compensating",
+                                            self.state.value, self.state.value, "info"))
             else:
                 self._mru_good_since = None
+                if self._mru_back:
+                    self._mru_back = False
+                    events.append(Event(t, "MRU_LOST", "MRU stale or invalid again", self.state.value,
+                                        self.state.value, "warning"))
         elif self.state is State.QUICK_STOP and self._latch is not None and self._latch.fault:
             if float(np.max(np.abs(x.speeds))) <= self.config.stopped_speed_m_s:
                 self._go(State.FAULT, t, "STOPPED", "all axes stopped after a fault: " + ", ".join(self._latch.causes),

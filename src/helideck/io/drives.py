@@ -53,7 +53,7 @@ import numpy as np
 from helideck.errors import ParameterError, check_positive
 
 __all__ = ["HR", "IR", "STATUS", "CONTROL", "FAULT_CODES", "MIRROR", "to_regs", "from_regs", "decode_status",
-           "DriveBus", "SimDrives", "DriveState"]
+           "DriveBus", "SimDrives", "DriveState", "LockstepDrives"]
 
 HR = {"CONTROL": 0, "SETPOINT_UM": 1, "WATCHDOG_MS": 3, "HEARTBEAT": 4}
 IR = {"STATUS": 0, "POSITION_UM": 1, "VELOCITY_UM_S": 3, "FAULT_CODE": 5, "FORCE_DN": 6}
@@ -379,3 +379,99 @@ class SimDrives:
 
     def __exit__(self, *exc) -> None:
         self.stop()
+
+
+# ------------------------------------------------------------------------ lockstep (virtual-clock) drives
+class LockstepDrives:
+    """The simulated drives of :class:`SimDrives` (the same register map, servo and watchdog model,
+    without a server) as an in-process bus with :class:`DriveBus`'s interface, advanced on a shared
+    clock: every call first steps the drives' model to ``clock.now()``. The runtime's functional tests
+    run on it in lockstep with a virtual clock (``helideck.io.runtime.VirtualClock``): deterministic, as
+    fast as the CPU allows, and no missed answer unless a test injects one.
+
+    ``sd`` is a :class:`SimDrives` (not started); ``lose(axis, n)`` makes the next ``n`` exchanges of
+    an axis go unanswered (the request reaches the drive, the answer is lost: a late reply on a busy
+    link), ``lose(axis, n, request=True)`` loses the requests too (a dead link: the drive's watchdog
+    runs).
+    """
+
+    def __init__(self, sd: SimDrives, clock) -> None:
+        self.sd, self.clock = sd, clock
+        self.units = (1, 2, 3)
+        self._wd: dict = {}
+        self._heartbeat = 0
+        self._t = float(clock.now())
+        self._lost = np.zeros(3, int)
+        self._lost_req = np.zeros(3, bool)
+        self.exchanges = 0
+        sd._tick(self._t)
+
+    def _advance(self) -> None:
+        now = float(self.clock.now())
+        while self._t + self.sd.dt <= now + 1e-12:
+            self._t += self.sd.dt
+            self.sd._tick(self._t)
+
+    def lose(self, axis: int, n: int, *, request: bool = False) -> None:
+        self._lost[int(axis)] = int(n)
+        self._lost_req[int(axis)] = bool(request)
+
+    def _answers(self, i: int) -> tuple[bool, bool]:
+        """(request delivered, answer delivered) for axis ``i`` this exchange."""
+        if self._lost[i] > 0:
+            self._lost[i] -= 1
+            return (not self._lost_req[i]), False
+        return True, True
+
+    def connect(self) -> bool:
+        return True
+
+    def close(self) -> None:
+        pass
+
+    def configure(self, watchdog_ms: int) -> list[bool]:
+        if int(watchdog_ms) != watchdog_ms or not 0 < watchdog_ms <= 0xFFFF:
+            raise ParameterError("watchdog_ms", watchdog_ms, "an integer in 1..65535 ms (the watchdog must be on)")
+        self._advance()
+        self._wd = {u: int(watchdog_ms) for u in self.units}
+        for i in range(3):
+            self.sd._set_hr(i, HR["WATCHDOG_MS"], [int(watchdog_ms)])
+        return [True] * 3
+
+    def control(self, *, enable: bool, quick_stop: bool = False, fault_reset: bool = False) -> list[bool]:
+        self._advance()
+        word = (CONTROL["ENABLE"] if enable else 0) | (CONTROL["QUICK_STOP"] if quick_stop else 0) | \
+               (CONTROL["FAULT_RESET"] if fault_reset else 0)
+        out = []
+        for i in range(3):
+            dead = self._lost[i] > 0 and self._lost_req[i]
+            if not dead:
+                self.sd._set_hr(i, HR["CONTROL"], [word])
+            out.append(not dead)
+        return out
+
+    def _write_setpoints(self, positions_m) -> list[tuple[bool, bool]]:
+        self._heartbeat = (self._heartbeat + 1) & 0xFFFF
+        out = []
+        for i, p in enumerate(np.asarray(positions_m, float)):
+            req, ans = self._answers(i)
+            if req:
+                self.sd._set_hr(i, HR["SETPOINT_UM"], to_regs(int(round(p * 1e6))) + [self._wd.get(i + 1, 0), self._heartbeat])
+            out.append((req, ans))
+        return out
+
+    def command(self, positions_m) -> list[bool]:
+        self._advance()
+        return [ans for _, ans in self._write_setpoints(positions_m)]
+
+    def cycle(self, positions_m) -> list[tuple[bool, DriveState | None]]:
+        self._advance()
+        self.exchanges += 1
+        out = []
+        for i, (_, ans) in enumerate(self._write_setpoints(positions_m)):
+            out.append((True, decode_status(self.sd._get_hr(i, MIRROR, _N_IR))) if ans else (False, None))
+        return out
+
+    def read(self) -> list[tuple[bool, DriveState | None]]:
+        self._advance()
+        return [(True, decode_status(self.sd._get_hr(i, MIRROR, _N_IR))) for i in range(3)]

@@ -49,15 +49,16 @@ from helideck.control.compensation import OnlineCompensator
 from helideck.control.supervisor import MOVING_STATES, Command, Inputs, Mode, State, Supervisor, SupervisorConfig, ramp_step
 from helideck.control.trajectory import unit_profile
 from helideck.dynamics.statics import payload_forces
-from helideck.errors import ConfigError, ParameterError
+from helideck.errors import ConfigError, HelideckError, ParameterError
 from helideck.kinematics.exact import ExactKinematics
 
 __all__ = ["RuntimeConfig", "load_runtime_config", "runtime_config_from_mapping", "Runtime", "STATE_CODES",
-           "MODE_CODES"]
+           "MODE_CODES", "RealClock", "VirtualClock", "RuntimeFatalError"]
 
 STATE_CODES = {s: i for i, s in enumerate(State)}
 MODE_CODES = {m: i for i, m in enumerate(Mode)}
 LEAD_TICKS = 0.0  # extra prediction horizon in ticks (see docs/runtime.md: 2 ticks made the loopback residual worse)
+_TRACKED = (Mode.TRACK, Mode.HOLD_POSITION, Mode.RAMP_NEUTRAL, Mode.HOMING, Mode.SETPOINT)
 VERDICT_CODES = {"VALID": 0, "INVALID": 1, "OUT_OF_RANGE": 2, "FROZEN": 3, "STALE": 4}
 
 
@@ -72,7 +73,18 @@ class RuntimeSection(_Strict):
     duration_s: float = Field(0.0, ge=0.0, description="stop after this long; 0 = until stopped")
     commands: list[Literal["HOME", "START"]] = Field(default_factory=list,
                                                      description="unattended start: HOME when OFF, then START when READY (each once; never after a stop)")
-    control_port: int = Field(0, ge=0, le=65535, description="UDP port on 127.0.0.1 for operator commands (JSON); 0 = none")
+    control_port: int = Field(0, ge=0, le=65535, description="UDP port on 127.0.0.1 for operator commands (signed JSON, "
+                              "helideck.io.control_msg); 0 = none")
+    control_key_file: str = Field("out/control.key", min_length=1, description="the control port's key (hex, mode 0600); "
+                                  "created when missing")
+    deadman_s: float = Field(2.0, ge=0.0, le=60.0, description="once an authenticated client has spoken: no authenticated "
+                             "message for this long while compensating or on a set-point gives HOLD (its console died); 0 = off")
+    state_file: str | None = Field(None, min_length=1, description="the persisted latch (fsynced JSON); default "
+                                   "<record.folder>/.runtime-state.json")
+    max_overruns: int = Field(5, ge=1, le=1000, description="loop watchdog: this many consecutive overruns while the "
+                              "legs may move give a coordinated stop (LOOP_WATCHDOG)")
+    max_tick_ms: float | None = Field(None, gt=0.0, description="loop watchdog: a tick longer than this while the legs "
+                                      "may move gives a coordinated stop; default half the drives' watchdog")
     fade_s: float | None = Field(None, ge=0.0, le=600.0, description="compensation fade-in; default the scenario's compensation.ramp_s")
     spin_us: float = Field(0.0, ge=0.0, le=2000.0, description="busy-wait this long before each deadline (sleep precision)")
 
@@ -93,6 +105,21 @@ class MruSection(_Strict):
     frozen_n: int = Field(10, ge=2, le=10000)
     max_angle_deg: float = Field(45.0, gt=0.0, le=90.0)
     max_heave_m: float = Field(20.0, gt=0.0, le=100.0)
+    source: str | None = Field(None, description="HOST or HOST:PORT: datagrams from any other sender are rejected "
+                               "(counted); default: any sender (loopback binding only)")
+    max_per_tick: int = Field(32, ge=1, le=10000, description="datagrams read per tick at most (the rest wait)")
+    max_rate_deg_s: float = Field(60.0, gt=0.0, le=10000.0, description="roll/pitch rate plausibility limit")
+    max_heave_rate_m_s: float = Field(15.0, gt=0.0, le=1000.0, description="heave rate plausibility limit")
+
+    @field_validator("source")
+    @classmethod
+    def _source(cls, v: str | None) -> str | None:
+        if v is None:
+            return v
+        host, _, port = v.rpartition(":") if ":" in v else (v, "", "")
+        if not host or (port and not (port.isdigit() and 0 < int(port) < 65536)):
+            raise ValueError("HOST or HOST:PORT of the MRU")
+        return v
 
     @field_validator("url")
     @classmethod
@@ -104,8 +131,9 @@ class DrivesSection(_Strict):
     url: str = Field("modbus://127.0.0.1:5020", description="modbus://HOST:PORT or ascii:///dev/ttyX (LA23 microcontroller)")
     watchdog_ms: int = Field(100, description="the drives' communication watchdog; must be > 0")
     timeout_ms: float = Field(20.0, gt=0.0, le=1000.0, description="a drive that does not answer within it is 'no answer'")
-    max_missed: int = Field(1, ge=1, le=100, description="consecutive unanswered exchanges of an axis before its "
-                            "communication counts as lost (1: the first; the drives' own watchdog stops them regardless)")
+    max_missed: int = Field(3, ge=1, le=100, description="consecutive unanswered exchanges of an axis before its "
+                            "communication counts as lost (a field bus's lost-frame allowance; max_missed x "
+                            "max(period, timeout) must fit inside the drives' watchdog, which stops them regardless)")
 
     @field_validator("url")
     @classmethod
@@ -132,6 +160,8 @@ class SupervisorSection(_Strict):
     warn_fraction: float = Field(0.9, gt=0.0, lt=1.0)
     accel_max_m_s2: float | None = Field(None, gt=0.0, description="homing and neutral ramps; default: the speed limit in 0.2 s")
     homing_speed_fraction: float = Field(0.5, gt=0.0, le=1.0)
+    mru_recovery: Literal["rearm", "auto"] = Field("rearm", description="after an MRU loss: 'rearm' holds until the "
+                                                   "operator's START (REFERENCES.md A1); 'auto' resumes after recover_s of good data")
 
 
 class RecordSection(_Strict):
@@ -185,6 +215,17 @@ def runtime_config_from_mapping(data: dict, origin: str = "<mapping>") -> Runtim
                           detail=origin)
     if d.timeout_ms >= d.watchdog_ms:
         raise ConfigError("drives.timeout_ms", d.timeout_ms, f"< drives.watchdog_ms ({d.watchdog_ms} ms)", detail=origin)
+    # the missed exchanges allowed before COMM_LOST must fit inside the drives' watchdog: each can take a
+    # period or, unanswered, the whole timeout; the runtime's coordinated stop then comes before the drives' own
+    lost_ms = d.max_missed * max(period_ms, d.timeout_ms)
+    if lost_ms >= d.watchdog_ms:
+        raise ConfigError("drives.max_missed", d.max_missed, f"<= {max(1, int((d.watchdog_ms - 1e-9) // max(period_ms, d.timeout_ms)))} "
+                          f"(max_missed x max(period {period_ms:.4g} ms, timeout {d.timeout_ms:g} ms) = {lost_ms:.4g} ms "
+                          f"must be < drives.watchdog_ms = {d.watchdog_ms} ms)", detail=origin)
+    if r.max_tick_ms is not None and r.max_tick_ms >= d.watchdog_ms:
+        raise ConfigError("runtime.max_tick_ms", r.max_tick_ms, f"< drives.watchdog_ms ({d.watchdog_ms} ms)", detail=origin)
+    if r.max_tick_ms is not None and r.max_tick_ms <= period_ms:
+        raise ConfigError("runtime.max_tick_ms", r.max_tick_ms, f"> one control period ({period_ms:.4g} ms)", detail=origin)
     sc = _scenario(r.scenario)
     return RuntimeConfig(schema, sc, origin)
 
@@ -222,6 +263,15 @@ def _json_safe(v: Any) -> Any:
         return repr(v)[:64]
 
 
+def _refusal(exc: ParameterError) -> dict:
+    return {"ok": False, "error": str(exc)[:300], "parameter": getattr(exc, "name", "message"),
+            "value": _json_safe(getattr(exc, "value", None)), "limit": str(getattr(exc, "limit", ""))[:200]}
+
+
+def _setpoint_args(msg) -> dict:
+    return {"alpha_rad": msg.alpha_rad, "beta_rad": msg.beta_rad, "z_m": msg.z_m, "duration_s": msg.duration_s}
+
+
 def _rot(a: float, b: float, c: float) -> np.ndarray:
     """``Rx(a) Ry(b) Rz(c)`` (docs/conventions.md) for one attitude: the library's vectorised
     ``rpy_to_matrix`` costs ~0.3 ms per scalar call, this ~5 us (checked equal in tests/test_runtime.py)."""
@@ -252,12 +302,17 @@ def _cond(kin, pose: np.ndarray) -> float:
 def open_mru(cfg: MruSection):
     """The MRU receiver the configuration names."""
     kw = dict(stale_s=cfg.stale_s, frozen_n=cfg.frozen_n, max_angle_rad=math.radians(cfg.max_angle_deg),
-              max_heave_m=cfg.max_heave_m)
+              max_heave_m=cfg.max_heave_m, max_rate_rad_s=math.radians(cfg.max_rate_deg_s),
+              max_heave_rate_m_s=cfg.max_heave_rate_m_s, nominal_period_s=1.0 / cfg.rate_hz)
     u = urlparse(cfg.url)
     if u.scheme == "udp":
         from helideck.io.mru_udp import MruReceiver
 
-        return MruReceiver(cfg.format, u.hostname, u.port, **kw)
+        source = None
+        if cfg.source:
+            h, _, p_ = cfg.source.rpartition(":") if ":" in cfg.source else (cfg.source, "", "")
+            source = (h, int(p_) if p_ else None)
+        return MruReceiver(cfg.format, u.hostname, u.port, source=source, max_per_poll=cfg.max_per_tick, **kw)
     from helideck.io import mru_serial
 
     q = parse_qs(u.query)
@@ -278,37 +333,161 @@ def open_drives(cfg: DrivesSection, origin_m: float = 0.0):
     return la23_ascii.AsciiDriveBus(u.path or u.netloc, timeout_s=cfg.timeout_ms * 1e-3, origin_m=origin_m)
 
 
-class _CommandPort:
-    """Operator commands as JSON datagrams on 127.0.0.1 (``{"cmd": "STOP"}``; ``{"cmd": "STATUS"}``
-    only asks); every datagram is answered with the state. Polled by the loop, never blocking."""
+class RealClock:
+    """The loop's clock on hardware: ``time.monotonic``; :meth:`sleep_until` sleeps, then busy-waits
+    the last ``spin`` seconds (the OS's sleep precision)."""
 
-    def __init__(self, port: int) -> None:
+    now = staticmethod(time.monotonic)
+
+    def sleep_until(self, deadline: float, spin: float = 0.0) -> None:
+        d = deadline - time.monotonic()
+        if d > spin:
+            time.sleep(d - spin)
+        while time.monotonic() < deadline:
+            pass
+
+
+class VirtualClock:
+    """A virtual monotonic clock for lockstep runs (tests, faster-than-real-time studies): time moves
+    only when the loop waits for its next deadline (:meth:`sleep_until`) or when a test spends it
+    (:meth:`advance`: a slow stage). With in-process peers on the same clock
+    (:class:`helideck.io.drives.LockstepDrives`, :class:`helideck.io.mru_udp.ScheduledMru`) a run is
+    deterministic and independent of the machine's load."""
+
+    def __init__(self, t0: float = 1000.0) -> None:
+        self.t = float(t0)
+
+    def now(self) -> float:
+        return self.t
+
+    def advance(self, dt: float) -> None:
+        self.t += float(dt)
+
+    def sleep_until(self, deadline: float, spin: float = 0.0) -> None:
+        self.t = max(self.t, float(deadline))
+
+
+class _FnClock(RealClock):
+    """A plain callable as the clock (the earlier ``clock=`` argument)."""
+
+    def __init__(self, fn) -> None:
+        self.now = fn
+
+    def sleep_until(self, deadline: float, spin: float = 0.0) -> None:
+        d = deadline - self.now()
+        if d > 0:
+            time.sleep(d)
+
+
+class RuntimeFatalError(HelideckError):
+    """The loop died of an unexpected error; the drives were quick-stopped and the cause persisted."""
+
+
+class _ControlPort:
+    """Operator commands as signed JSON datagrams on 127.0.0.1 (:mod:`helideck.io.control_msg`): each
+    is authenticated (HMAC, replay counter) before it is parsed, validated by the one command schema,
+    and checked against its sender's role. Polled by the loop, never blocking, at most ``max_per_tick``
+    datagrams a tick. An unauthenticated datagram is counted and gets no answer; an authenticated one
+    gets a signed answer."""
+
+    def __init__(self, port: int, key: bytes, *, max_per_tick: int = 16) -> None:
+        from helideck.io.control_msg import ReplayGuard
+
+        self.key = key
+        self.guard = ReplayGuard()
+        self.max_per_tick = int(max_per_tick)
+        self.rejected = 0  # not authentic (never parsed)
+        self.invalid = 0  # authentic, but not a valid command
+        self.accepted = 0
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", int(port)))
         self.sock.setblocking(False)
 
-    def poll(self) -> list[tuple[str, Any, dict]]:
-        out = []
-        while True:
+    def poll(self) -> tuple[list, list]:
+        """``(messages, rejects)``: ``(addr, msg, error)`` with ``msg`` a validated command (None with
+        ``error`` a :class:`ParameterError` when its body was authentic but invalid), and the reasons of
+        the unauthenticated datagrams."""
+        from helideck.io.control_msg import AuthError, parse_body, verify
+
+        out, rejects = [], []
+        for _ in range(self.max_per_tick):
             try:
-                data, addr = self.sock.recvfrom(4096)
+                data, addr = self.sock.recvfrom(65536)
             except (BlockingIOError, InterruptedError):
-                return out
+                break
+            except OSError as exc:  # e.g. ICMP errors surfacing on a UDP socket: not a message
+                rejects.append(f"socket: {exc}")
+                continue
             try:
-                msg = json.loads(data.decode("utf-8"))
-                cmd = str(msg.get("cmd", "")).upper()
-            except (ValueError, AttributeError, UnicodeDecodeError):
-                msg, cmd = {}, "?"
-            out.append((cmd, addr, msg))
+                body = verify(self.key, data)
+            except AuthError as exc:
+                self.rejected += 1
+                rejects.append(str(exc))
+                continue
+            try:
+                msg = parse_body(body)
+                self.guard.check(msg)
+            except AuthError as exc:
+                self.rejected += 1
+                rejects.append(str(exc))
+                continue
+            except ParameterError as exc:  # authentic, but not a valid command: refused with its reason
+                self.invalid += 1
+                out.append((addr, None, exc, _echo(body)))
+                continue
+            self.accepted += 1
+            out.append((addr, msg, None, {"sid": msg.sid, "ctr": msg.ctr}))
+        return out, rejects
 
     def reply(self, addr, obj: dict) -> None:
+        from helideck.io.control_msg import finite_json, sign
+
         try:
-            self.sock.sendto(json.dumps(obj).encode(), addr)
-        except OSError:
+            self.sock.sendto(sign(self.key, finite_json(obj)), addr)
+        except (OSError, ValueError, TypeError, ParameterError):
             pass
 
     def close(self) -> None:
         self.sock.close()
+
+
+def _echo(body: bytes) -> dict:
+    """The ``sid`` and ``ctr`` of an authentic but invalid body, when they can be read (the client
+    matches the refusal to its request)."""
+    try:
+        o = json.loads(body.decode("utf-8"))
+        return {k: o[k] for k in ("sid", "ctr") if isinstance(o, dict) and isinstance(o.get(k), (str, int))
+                and not isinstance(o.get(k), bool)}
+    except (ValueError, RecursionError, UnicodeDecodeError, KeyError, TypeError):
+        return {}
+
+
+class _StateFile:
+    """The persisted latch: ``{"running", "latched", "causes", "updated_utc", "pid"}``, written atomically
+    and fsynced (:func:`helideck.io.atomic.write_text`) at start, at every change of the latch and at
+    the end. A file that says ``running`` at start-up means the last run died (kill -9, power loss)."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+
+    def load(self) -> dict | None:
+        try:
+            d = json.loads(self.path.read_text(encoding="utf-8"))
+            return d if isinstance(d, dict) else {"running": True, "latched": True, "causes": ["STATE_FILE_UNREADABLE"]}
+        except FileNotFoundError:
+            return None
+        except (OSError, ValueError, RecursionError):  # a damaged file: assume the worst (latched)
+            return {"running": True, "latched": True, "causes": ["STATE_FILE_UNREADABLE"]}
+
+    def save(self, *, running: bool, latched: bool, causes) -> None:
+        import datetime as _dt
+        import os
+
+        from helideck.io.atomic import write_text
+
+        write_text(self.path, json.dumps({"running": bool(running), "latched": bool(latched), "causes": list(causes),
+                                          "updated_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(),
+                                          "pid": os.getpid()}) + "\n", make_parents=True)
 
 
 class _EventWriter:
@@ -332,12 +511,19 @@ class _EventWriter:
                 return
             code, text, kw = item
             try:
-                self.rec.event(code, text, **kw)
+                if code is None:  # a callable in order with the events (the persisted latch)
+                    text()
+                else:
+                    self.rec.event(code, text, **kw)
             except Exception:  # noqa: BLE001 - the recorder keeps failed events pending itself
                 self.errors += 1
 
     def event(self, code: str, text: str = "", **kw) -> None:
         self.q.put((code, text, kw))
+
+    def call(self, fn) -> None:
+        """Run ``fn`` on the writer's thread after the events queued before it (durable in order)."""
+        self.q.put((None, fn, {}))
 
     def close(self) -> None:
         self.q.put(None)
@@ -356,13 +542,18 @@ class _NullRecorder:
 # ----------------------------------------------------------------------------------------------- loop
 class Runtime:
     """The fixed-rate loop (module docstring). ``mru``, ``drives``, ``recorder`` replace the peers the
-    configuration names (tests); ``clock`` is the monotonic clock."""
+    configuration names (tests); ``clock`` is the monotonic clock: a :class:`RealClock` (default), a
+    :class:`VirtualClock` (lockstep runs) or a plain function of time; ``control_key`` replaces the key
+    file's key (tests)."""
 
-    def __init__(self, cfg: RuntimeConfig, *, mru=None, drives=None, recorder=None, clock=time.monotonic) -> None:
+    def __init__(self, cfg: RuntimeConfig, *, mru=None, drives=None, recorder=None, clock=None,
+                 control_key: bytes | None = None) -> None:
         from helideck.studies.simulate import prepare
 
         self.cfg = cfg
-        self.clock = clock
+        self.clk = RealClock() if clock is None else (clock if hasattr(clock, "sleep_until") else _FnClock(clock))
+        self.clock = self.clk.now
+        self._control_key = control_key
         pp = prepare(cfg.scenario)
         self.design, self.actuator = pp.design, pp.actuator
         self.kin = ExactKinematics(self.design)
@@ -381,7 +572,10 @@ class Runtime:
             leg_min_m=lim.leg_min_m, leg_max_m=lim.leg_max_m, speed_max_m_s=self.v_trip, force_max_N=f_max,
             tracking_max_m=s.tracking_max_m, singularity_min=s.singularity_min,
             drive_watchdog_s=cfg.drives.watchdog_ms * 1e-3, warn_fraction=s.warn_fraction, hold_s=s.hold_s,
-            recover_s=s.recover_s))
+            recover_s=s.recover_s, mru_recovery=s.mru_recovery))
+        r = cfg.runtime
+        self.max_tick_s = (r.max_tick_ms if r.max_tick_ms is not None else 0.5 * cfg.drives.watchdog_ms) * 1e-3
+        self.state_file = _StateFile(r.state_file if r.state_file else Path(cfg.record.folder) / ".runtime-state.json")
         c = cfg.scenario.compensation
         self.fade_s = cfg.runtime.fade_s if cfg.runtime.fade_s is not None else c.ramp_s
         from helideck.studies.simulate import compensation_spec_for
@@ -427,17 +621,19 @@ class Runtime:
         """Queue an operator command (HOME, START, HOLD, STOP, RESET, or SETPOINT with ``alpha_rad``,
         ``beta_rad``, ``z_m`` and ``duration_s``) for the next tick; thread-safe. A set-point is checked
         here (:meth:`check_setpoint`): a bad one raises :class:`ParameterError` and queues nothing."""
-        c = str(cmd).upper()
-        if c not in {x.value for x in Command}:
+        from helideck.io.control_msg import validate_command
+
+        if not isinstance(cmd, str):
             raise ParameterError("command", cmd, "one of " + ", ".join(x.value for x in Command))
-        if c == "SETPOINT":
-            target = self.check_setpoint(**args)
-        elif args:
-            raise ParameterError("arguments", sorted(args), f"none for {c}")
-        else:
-            target = None
+        msg = validate_command({"cmd": cmd, **args})  # the one schema of every command
+        c = msg.cmd
+        if c == "STATUS":
+            raise ParameterError("command", cmd, "one of " + ", ".join(x.value for x in Command))
+        if msg.who is not None or msg.sid is not None:
+            raise ParameterError("arguments", sorted(args), "no wire fields (who, role, sid, ctr, t) in-process")
+        target = self.check_setpoint(**_setpoint_args(msg)) if c == "SETPOINT" else None
         with self._lock:
-            self._queue.append((c, target))
+            self._queue.append((c, target, None))
 
     def check_setpoint(self, alpha_rad=None, beta_rad=None, z_m=None, duration_s=None, **extra) -> tuple:
         """Check an engineer's set-point (the thesis's LabVIEW panel: α, β, z and the rest-to-rest duration)
@@ -450,9 +646,16 @@ class Runtime:
         r = self.setpoint_ranges
         vals = {}
         for name, v in (("alpha_rad", alpha_rad), ("beta_rad", beta_rad), ("z_m", z_m), ("duration_s", duration_s)):
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
                 raise ParameterError(name, v, "a finite number")
-            vals[name] = float(v)
+            try:
+                f = float(v)
+            except OverflowError:  # an integer of hundreds of digits: refused, never raised
+                raise ParameterError(name, f"<integer of {len(str(abs(v))) if abs(v) < 10 ** 4000 else 'over 4000'} digits>",
+                                     "a finite number") from None
+            if not math.isfinite(f):
+                raise ParameterError(name, v, "a finite number")
+            vals[name] = f
         a, b, z, T = vals["alpha_rad"], vals["beta_rad"], vals["z_m"], vals["duration_s"]
         if abs(a) > r["alpha_max_rad"]:
             raise ParameterError("alpha_rad", a, f"|alpha| <= {r['alpha_max_rad']:.6g} rad")
@@ -516,36 +719,46 @@ class Runtime:
         ramp_step(self.home, np.zeros(3), self.home, self.v_max, self.a_max, self.T)
 
     # ------------------------------------------------------------------------------ run
-    def run(self, duration_s: float | None = None) -> dict:
+    def run(self, duration_s: float | None = None, *, on_tick=None) -> dict:
+        """Run the loop for ``duration_s`` (the configuration's when None; 0: until :meth:`request_exit`).
+        ``on_tick(runtime, now)`` is called at the end of every tick (lockstep tests script a run with
+        it). An unexpected error in a tick ends in the fail-safe path (a coordinated quick stop, a
+        FATAL event with the traceback, the latch persisted) and raises :class:`RuntimeFatalError`."""
         cfg = self.cfg
         dur = cfg.runtime.duration_s if duration_s is None else float(duration_s)
-        mru = self._mru if self._mru is not None else open_mru(cfg.mru)
-        bus = self._drives if self._drives is not None else open_drives(cfg.drives, self.actuator.length_min_m)
-        if self._rec is not None:
-            rec = self._rec
-        elif cfg.record.enabled:
-            from helideck.io.provenance import provenance
-            from helideck.io.recorder import Recorder
+        key = None
+        if cfg.runtime.control_port:  # the key first: a bad key file is refused before anything opens
+            from helideck.io.control_msg import load_key
 
-            rec = Recorder(cfg.record.folder, segment_s=cfg.record.segment_s,
-                           info=provenance({"config": cfg.to_dict(), "origin": cfg.origin,
-                                            "scenario": cfg.scenario.to_dict()}))
-        else:
-            rec = _NullRecorder()
-        port = _CommandPort(cfg.runtime.control_port) if cfg.runtime.control_port else None
+            key = self._control_key if self._control_key is not None else load_key(cfg.runtime.control_key_file, create=True)
+        mru = self._mru if self._mru is not None else open_mru(cfg.mru)
+        bus = rec = port = None
         try:
-            return self._loop(mru, bus, rec, port, dur)
+            bus = self._drives if self._drives is not None else open_drives(cfg.drives, self.actuator.length_min_m)
+            if self._rec is not None:
+                rec = self._rec
+            elif cfg.record.enabled:
+                from helideck.io.provenance import provenance
+                from helideck.io.recorder import Recorder
+
+                rec = Recorder(cfg.record.folder, segment_s=cfg.record.segment_s,
+                               info=provenance({"config": cfg.to_dict(), "origin": cfg.origin,
+                                                "scenario": cfg.scenario.to_dict()}))
+            else:
+                rec = _NullRecorder()
+            port = _ControlPort(cfg.runtime.control_port, key) if key is not None else None
+            return self._loop(mru, bus, rec, port, dur, on_tick)
         finally:
             if port is not None:
                 port.close()
-            if self._rec is None:
+            if self._rec is None and rec is not None:
                 rec.close()
             if self._mru is None:
                 mru.close()
-            if self._drives is None:
+            if self._drives is None and bus is not None:
                 bus.close()
 
-    def _loop(self, mru, bus, recorder, port, dur: float) -> dict:
+    def _loop(self, mru, bus, recorder, port, dur: float, on_tick=None) -> dict:
         events = _EventWriter(recorder)
 
         note = self._note_event
@@ -558,17 +771,46 @@ class Runtime:
             record = staticmethod(recorder.record)
             add_channel = staticmethod(recorder.add_channel)
             event = staticmethod(event_fn)
+            call = staticmethod(events.call)
 
             @property
             def stats(self):
                 return recorder.stats
 
         try:
-            return self._ticks(mru, bus, _Rec(), port, dur)
+            return self._ticks(mru, bus, _Rec(), port, dur, on_tick)
         finally:
             events.close()
+            # the end, after every event is durable: a latched stop stays latched for the next run
+            try:
+                self.state_file.save(running=False, latched=self.sup.latched, causes=self.sup.latch_causes)
+            except OSError:
+                pass
 
-    def _ticks(self, mru, bus, rec, port, dur: float) -> dict:  # noqa: C901 - the loop, in order
+    def _fail_safe(self, bus, rec, exc: BaseException, where: str) -> None:
+        """The one path for an unexpected error: quick stop all axes, then disable; a FATAL event with the
+        traceback; the latch (cause FATAL) persisted in order after it. Every step is tried even when
+        an earlier one fails (the drives' own watchdog stops them if the bus itself is gone)."""
+        import traceback
+
+        now = self.clock()
+        for kw in ({"enable": True, "quick_stop": True}, {"enable": False}):
+            try:
+                bus.control(**kw)
+            except BaseException:  # noqa: BLE001 - the bus may be what failed; the next step still runs
+                pass
+        try:
+            for e in self.sup.trip(now, "FATAL", f"unexpected error in the control loop ({where}): {type(exc).__name__}"):
+                rec.event(e.code, e.text, t_mono=e.t, state_from=e.state_from, state_to=e.state_to, severity=e.severity)
+        except BaseException:  # noqa: BLE001
+            pass
+        tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))[-8000:]
+        rec.event("FATAL", f"{type(exc).__name__}: {str(exc)[:500]} in {where}; drives quick-stopped and disabled",
+                  t_mono=now, severity="fault", where=where, traceback=tb)
+        latched, causes = self.sup.latched, self.sup.latch_causes
+        rec.call(lambda: self.state_file.save(running=False, latched=latched, causes=causes))
+
+    def _ticks(self, mru, bus, rec, port, dur: float, on_tick=None) -> dict:  # noqa: C901 - the loop, in order
         import gc
 
         cfg, T, kin, sup = self.cfg, self.T, self.kin, self.sup
@@ -583,6 +825,20 @@ class Runtime:
         rec.event("RUNTIME_START", f"runtime at {cfg.runtime.rate_hz:g} Hz, scenario {cfg.scenario.name}",
                   t_mono=self.clock(), config=cfg.origin, drives_configured=[bool(x) for x in ok_cfg])
         auto = list(cfg.runtime.commands)
+        # the persisted latch: a run that ended latched, or died (kill -9, power loss), comes up latched
+        prev = self.state_file.load()
+        if prev is not None and (prev.get("latched") or prev.get("running")):
+            causes = [str(c) for c in (prev.get("causes") or [])][:16]
+            if prev.get("running"):
+                causes.append("UNCLEAN_EXIT")
+            causes = causes or ["RESTART_LATCHED"]
+            for e in sup.restore_latch(self.clock(), causes, "restarted latched (" + ", ".join(causes) + "): RESET, HOME "
+                                       "and START by an operator"):
+                rec.event(e.code, e.text, t_mono=e.t, state_from=e.state_from, state_to=e.state_to, severity=e.severity,
+                          causes=causes)
+            auto.clear()
+        saved_latch = (sup.latched, sup.latch_causes)
+        self.state_file.save(running=True, latched=sup.latched, causes=sup.latch_causes)
         has_cycle = hasattr(bus, "cycle")
         cyc = None
         cmd_hist: deque = deque([self.home.copy(), self.home.copy()], maxlen=2)
@@ -616,241 +872,318 @@ class Runtime:
         mass_est, mass_next, f_unit = math.nan, 0.0, None
         mru_now = (0.0, 0.0, 0.0)
         pub_next = 0.0
+        over_streak = 0
+        last_auth: float | None = None
+        reject_n, reject_event = 0, -math.inf
+        moving_cmds = {State.COMPENSATING, State.SETPOINT}
+        refusals = {"START": ("START_IGNORED", "START_REFUSED"), "HOME": ("HOME_IGNORED", "HOME_REFUSED"),
+                    "HOLD": ("HOLD_IGNORED",), "SETPOINT": ("SETPOINT_IGNORED",), "RESET": ("RESET_IGNORED", "RESET_REFUSED")}
         t0 = self.clock()
         self._t0 = t0
         k = 0
         t_prev = None
         state, mode = sup.state, sup.mode(t0)
         spin = cfg.runtime.spin_us * 1e-6
-        while not self._stop.is_set():
-            deadline = t0 + k * T
-            now = self.clock()
-            if deadline - now > spin:
-                time.sleep(deadline - now - spin)
-            while self.clock() < deadline:
-                pass
-            now = self.clock()
-            if dur > 0 and now - t0 >= dur:
-                break
-            period = (now - t_prev) if t_prev is not None else T
-            t_prev = now
-            # ---- 1. inputs
-            new_valid = False
-            for c in mru.poll(now):
-                s = c.sample
-                yaw = s.yaw_rad if math.isfinite(s.yaw_rad) else 0.0
-                valid = c.verdict == "VALID"
-                self.comp.update(now, s.roll_rad, s.pitch_rad, s.heave_m, yaw, valid=valid)
-                new_valid |= valid
-                rec.record("mru", now, (s.roll_rad, s.pitch_rad, s.heave_m, yaw, VERDICT_CODES.get(c.verdict, 9)))
-                if valid:
-                    deck_R = _rot(s.roll_rad, s.pitch_rad, 0.0)
-                    ship_heave = s.heave_m
-                    mru_now = (s.roll_rad, s.pitch_rad, s.heave_m)
-            verdict, _, _ = mru.current(now)
-            mru_ok = verdict == "VALID"
-            if verdict != mru_verdict_prev:
-                rec.event("MRU_" + verdict, f"MRU input {verdict}", t_mono=now)
-                mru_verdict_prev = verdict
-            # the drives' state: from the previous tick's cyclic exchange (one period old, as on a fieldbus),
-            # or read when the bus has no cyclic exchange
-            reads = cyc if cyc is not None else bus.read()
-            answered = [bool(ok) and st is not None for ok, st in reads]
-            missed = [0 if a_ else m_ + 1 for a_, m_ in zip(answered, missed)]
-            comm_ok = tuple(m_ < cfg.drives.max_missed for m_ in missed)
-            L = np.array([st.position_m if (ok and st) else np.nan for ok, st in reads])
-            V = np.array([st.velocity_m_s if (ok and st) else 0.0 for ok, st in reads])
-            F = np.array([st.force_N if (ok and st and math.isfinite(st.force_N)) else 0.0 for ok, st in reads])
-            fault = tuple(bool(st.fault) if (ok and st) else False for ok, st in reads)
-            codes = tuple(st.fault_code if (ok and st) else "NO_ANSWER" for ok, st in reads)
-            if codes != codes_prev:
-                rec.event("DRIVE_STATUS", f"drive fault codes {list(codes)}", t_mono=now, codes=list(codes))
-                codes_prev = codes
-            if comm_ok != comm_prev:
-                rec.event("DRIVE_COMM", f"drive answers {list(comm_ok)}", t_mono=now)
-                comm_prev = comm_ok
-            L_use = np.where(np.isfinite(L), L, L_cmd)
-            if not have_meas and all(answered):
-                L_cmd, have_meas = L_use.copy(), True
-            # ---- 2. estimate
-            if new_valid and self.comp.has_sample:
-                try:
-                    self.comp.node(now)
-                except ParameterError as exc:
-                    rec.event("ESTIMATOR", str(exc), t_mono=now)
-            ref = self.comp.reference(now) if self.comp.last_node is not None else None
-            fk = kin.fk_batch(L_use[None], check_stroke=False)
-            if fk.status[0] == 0:
-                pose = fk.pose[0]
-                pose_now = pose
-                rpy = _rpy(deck_R @ _rot(pose[3], pose[4], pose[5]))
-                rpy_deck = (rpy[0], rpy[1], float(ship_heave + (deck_R @ pose[:3])[2] - self.z_home))
-                rec.record("deck", now, rpy_deck)
-                if now >= sing_next:  # 10 Hz: the SVD costs ~0.1 ms
-                    cond = _cond(kin, pose)
-                    sing_margin = self._cond_home / cond if math.isfinite(cond) and cond > 0 else 0.0
-                    sing_next = now + 0.1
-                if (now >= mass_next and mode in (Mode.HOLD_POSITION, Mode.DISABLED)
-                        and float(np.max(np.abs(V))) < 0.1 * self.v_max):
-                    # 10 Hz, the legs held and still: the mass the legs carry, from statics (docs/console.md).
-                    # While they move (compensating, homing, a set-point) the actuators' inertial forces (a
-                    # screw jack's reflected rotor inertia) swamp it, so the last value is held
+        stage = "start"
+        try:
+            while not self._stop.is_set():
+                deadline = t0 + k * T
+                stage = "wait"
+                self.clk.sleep_until(deadline, spin)
+                now = self.clock()
+                if dur > 0 and now - t0 >= dur:
+                    break
+                period = (now - t_prev) if t_prev is not None else T
+                t_prev = now
+                # ---- 1. inputs
+                stage = "mru"
+                new_valid = False
+                for c in mru.poll(now):
+                    s = c.sample
+                    yaw = s.yaw_rad if math.isfinite(s.yaw_rad) else 0.0
+                    valid = c.verdict == "VALID"
+                    self.comp.update(now, s.roll_rad, s.pitch_rad, s.heave_m, yaw, valid=valid)
+                    new_valid |= valid
+                    rec.record("mru", now, (s.roll_rad, s.pitch_rad, s.heave_m, yaw, VERDICT_CODES.get(c.verdict, 9)))
+                    if valid:
+                        deck_R = _rot(s.roll_rad, s.pitch_rad, 0.0)
+                        ship_heave = s.heave_m
+                        mru_now = (s.roll_rad, s.pitch_rad, s.heave_m)
+                verdict, _, _ = mru.current(now)
+                mru_ok = verdict == "VALID"
+                if verdict != mru_verdict_prev:
+                    rec.event("MRU_" + verdict, f"MRU input {verdict}", t_mono=now)
+                    mru_verdict_prev = verdict
+                # the drives' state: from the previous tick's cyclic exchange (one period old, as on a fieldbus),
+                # or read when the bus has no cyclic exchange
+                stage = "drives-in"
+                reads = cyc if cyc is not None else bus.read()
+                answered = [bool(ok) and st is not None for ok, st in reads]
+                missed = [0 if a_ else m_ + 1 for a_, m_ in zip(answered, missed)]
+                comm_ok = tuple(m_ < cfg.drives.max_missed for m_ in missed)
+                L = np.array([st.position_m if (ok and st) else np.nan for ok, st in reads])
+                V = np.array([st.velocity_m_s if (ok and st) else 0.0 for ok, st in reads])
+                F = np.array([st.force_N if (ok and st and math.isfinite(st.force_N)) else 0.0 for ok, st in reads])
+                fault = tuple(bool(st.fault) if (ok and st) else False for ok, st in reads)
+                codes = tuple(st.fault_code if (ok and st) else "NO_ANSWER" for ok, st in reads)
+                if codes != codes_prev:
+                    rec.event("DRIVE_STATUS", f"drive fault codes {list(codes)}", t_mono=now, codes=list(codes))
+                    codes_prev = codes
+                if comm_ok != comm_prev:
+                    rec.event("DRIVE_COMM", f"drive answers {list(comm_ok)}", t_mono=now)
+                    comm_prev = comm_ok
+                L_use = np.where(np.isfinite(L), L, L_cmd)
+                if not have_meas and all(answered):
+                    L_cmd, have_meas = L_use.copy(), True
+                # ---- 2. estimate
+                stage = "estimate"
+                if new_valid and self.comp.has_sample:
                     try:
-                        f_unit = payload_forces(self.design.geometry, pose, 1.0).forces_N
-                        m_now = float(f_unit @ F / (f_unit @ f_unit))
-                        mass_est = m_now if not math.isfinite(mass_est) else mass_est + 0.1 * (m_now - mass_est)
-                    except (ParameterError, ArithmeticError, ValueError):
-                        pass
-                    mass_next = now + 0.1
-            # ---- operator commands
-            cmds = []
-            sp_new = None
-            with self._lock:
-                while self._queue:
-                    c, target = self._queue.popleft()
-                    cmds.append(c)
-                    if c == "SETPOINT":
-                        sp_new = target
-            replies = port.poll() if port is not None else []
-            answers = []
-            for c, addr, msg in replies:
-                ans = None
-                if c == "SETPOINT":
-                    try:
-                        sp_new = self.check_setpoint(**{k_: v_ for k_, v_ in msg.items() if k_ != "cmd"})
+                        self.comp.node(now)
+                    except ParameterError as exc:
+                        rec.event("ESTIMATOR", str(exc), t_mono=now)
+                ref = self.comp.reference(now) if self.comp.last_node is not None else None
+                fk = kin.fk_batch(L_use[None], check_stroke=False)
+                if fk.status[0] == 0:
+                    pose = fk.pose[0]
+                    pose_now = pose
+                    rpy = _rpy(deck_R @ _rot(pose[3], pose[4], pose[5]))
+                    rpy_deck = (rpy[0], rpy[1], float(ship_heave + (deck_R @ pose[:3])[2] - self.z_home))
+                    rec.record("deck", now, rpy_deck)
+                    if now >= sing_next:  # 10 Hz: the SVD costs ~0.1 ms
+                        cond = _cond(kin, pose)
+                        sing_margin = self._cond_home / cond if math.isfinite(cond) and cond > 0 else 0.0
+                        sing_next = now + 0.1
+                    if (now >= mass_next and mode in (Mode.HOLD_POSITION, Mode.DISABLED)
+                            and float(np.max(np.abs(V))) < 0.1 * self.v_max):
+                        # 10 Hz, the legs held and still: the mass the legs carry, from statics (docs/console.md).
+                        # While they move (compensating, homing, a set-point) the actuators' inertial forces (a
+                        # screw jack's reflected rotor inertia) swamp it, so the last value is held
+                        try:
+                            f_unit = payload_forces(self.design.geometry, pose, 1.0).forces_N
+                            m_now = float(f_unit @ F / (f_unit @ f_unit))
+                            mass_est = m_now if not math.isfinite(mass_est) else mass_est + 0.1 * (m_now - mass_est)
+                        except (ParameterError, ArithmeticError, ValueError):
+                            pass
+                        mass_next = now + 0.1
+                # ---- operator commands: (command, who, role); in-process ones are the program's own
+                stage = "commands"
+                cmds = []
+                who_of: dict = {}
+                sp_new = None
+                with self._lock:
+                    while self._queue:
+                        c, target, who = self._queue.popleft()
                         cmds.append(c)
-                    except (ParameterError, TypeError) as exc:
-                        ans = {"error": str(exc), "parameter": getattr(exc, "name", "setpoint"),
-                               "value": _json_safe(getattr(exc, "value", None)), "limit": getattr(exc, "limit", str(exc))}
-                        rec.event("SETPOINT_REFUSED", str(exc), t_mono=now, severity="warning")
-                elif c in {x.value for x in Command}:
-                    cmds.append(c)
-                elif c != "STATUS":
-                    ans = {"error": f"unknown command {c!r}"}
-                answers.append((addr, msg, ans))
-            if auto and k == 0 and (any(fault) or not all(comm_ok)):
-                # drives faulted (or silent) at start-up, e.g. on their own watchdog after this runtime
-                # died: an unattended start must not move anything; the operator resets and starts
-                rec.event("AUTO_START_CANCELLED", "drives faulted or silent at start-up: RESET, HOME and START "
-                          "by the operator", t_mono=now, severity="warning", codes=list(codes))
-                auto.clear()
-            if auto:
-                if auto[0] == "HOME" and state is State.OFF and not sup.latched and all(comm_ok) and not any(fault):
-                    cmds.append(auto.pop(0))
-                elif auto[0] == "START" and state is State.READY and mru_ok:
-                    cmds.append(auto.pop(0))
-            if state in (State.QUICK_STOP, State.FAULT) or sup.latched:
-                auto.clear()  # an unattended start never restarts after a stop
-            for c in cmds:
-                rec.event("COMMAND", f"operator {c}", t_mono=now, command=c)
-            if "RESET" in cmds:  # the drives' fault reset first; the supervisor's reset when they are clear
-                auto.clear()
-                bus.control(enable=False, fault_reset=True)
-                ctrl_word = None
-                pending_reset = now + 0.5
-                cmds = [c for c in cmds if c != "RESET"]
-            if pending_reset is not None and (not any(fault) or now >= pending_reset):
-                cmds.append("RESET")
-                pending_reset = None
-            # ---- 3. safety
-            homed = bool(have_meas and np.all(np.abs(L_use - self.home) < 5e-4) and np.all(np.abs(V) < 1e-3)
-                         and np.allclose(L_cmd, self.home))
-            # the tracking error against the set-point sent two ticks ago (one tick of fieldbus delay
-            # and one of the drive's interpolation: what the drive could have reached by now)
-            tracking = (cmd_hist[0] - L_use) if mode in (Mode.TRACK, Mode.HOLD_POSITION, Mode.RAMP_NEUTRAL, Mode.HOMING, Mode.SETPOINT) else np.zeros(3)
-            x = Inputs(t=now, lengths=tuple(L_use), speeds=tuple(V), forces=tuple(F), tracking=tuple(tracking),
-                       comm_ok=comm_ok, drive_fault=fault, mru_ok=mru_ok, homed=homed, singularity_margin=sing_margin)
-            state, mode, events = sup.step(x, cmds)
-            for e in events:
-                rec.event(e.code, e.text, t_mono=e.t, state_from=e.state_from, state_to=e.state_to, severity=e.severity)
-            # ---- 4. control
-            prev = L_cmd.copy()
-            if mode is Mode.HOMING:
-                if mode_prev is not Mode.HOMING:
+                        who_of.setdefault(c, who or ("in-process", None))
+                        if c == "SETPOINT":
+                            sp_new = target
+                answers = []
+                if port is not None:
+                    msgs, rejects = port.poll()
+                    if rejects:
+                        reject_n += len(rejects)
+                        if now - reject_event > 10.0:  # counted always, logged at most every 10 s
+                            rec.event("CONTROL_REJECTED", f"{reject_n} unauthenticated control datagram(s) rejected; "
+                                      f"last: {rejects[-1][:160]}", t_mono=now, severity="warning", count=reject_n)
+                            reject_event, reject_n = now, 0
+                    for addr, msg, err, echo in msgs:
+                        ans = {"ok": True, **echo}
+                        if msg is None:  # authentic but invalid: refused with the field, value and rule
+                            ans.update(_refusal(err))
+                            answers.append((addr, None, ans))
+                            continue
+                        last_auth = now
+                        c = msg.cmd
+                        from helideck.io.control_msg import role_allows
+
+                        if not role_allows(msg.role, c):
+                            ans.update(ok=False, error=f"role {msg.role} may not send {c}", parameter="role",
+                                       value=msg.role, limit=f"a role allowed to send {c}")
+                            rec.event("COMMAND_REFUSED", f"{c} from {msg.who} ({msg.role}): role not allowed", t_mono=now,
+                                      severity="warning", command=c, who=msg.who, role=msg.role)
+                        elif c == "SETPOINT":
+                            try:
+                                sp_new = self.check_setpoint(**_setpoint_args(msg))
+                                cmds.append(c)
+                                who_of[c] = (msg.who, msg.role)
+                            except ParameterError as exc:
+                                ans.update(_refusal(exc))
+                                rec.event("SETPOINT_REFUSED", str(exc)[:300], t_mono=now, severity="warning", who=msg.who,
+                                          role=msg.role)
+                        elif c != "STATUS":
+                            cmds.append(c)
+                            who_of.setdefault(c, (msg.who, msg.role))
+                        answers.append((addr, msg, ans))
+                # the runtime's own deadman: its controlling client (the console) has gone silent
+                if (cfg.runtime.deadman_s > 0 and last_auth is not None and state in moving_cmds
+                        and now - last_auth > cfg.runtime.deadman_s and "HOLD" not in cmds):
+                    rec.event("DEADMAN", f"no authenticated control message for {now - last_auth:.3g} s "
+                              f"(> {cfg.runtime.deadman_s:g} s): hold", t_mono=now, severity="warning")
+                    cmds.append("HOLD")
+                    who_of["HOLD"] = ("deadman", None)
+                    last_auth = None  # armed again by the next message
+                if auto and k == 0 and (any(fault) or not all(comm_ok)):
+                    # drives faulted (or silent) at start-up, e.g. on their own watchdog after this runtime
+                    # died: an unattended start must not move anything; the operator resets and starts
+                    rec.event("AUTO_START_CANCELLED", "drives faulted or silent at start-up: RESET, HOME and START "
+                              "by the operator", t_mono=now, severity="warning", codes=list(codes))
+                    auto.clear()
+                if auto:
+                    if auto[0] == "HOME" and state is State.OFF and not sup.latched and all(comm_ok) and not any(fault):
+                        cmds.append(auto.pop(0))
+                    elif auto[0] == "START" and state is State.READY and mru_ok:
+                        cmds.append(auto.pop(0))
+                if state in (State.QUICK_STOP, State.FAULT) or sup.latched:
+                    auto.clear()  # an unattended start never restarts after a stop
+                for c in cmds:
+                    w, r_ = who_of.get(c, ("auto-start", None))
+                    rec.event("COMMAND", f"{c} by {w}" + (f" ({r_})" if r_ else ""), t_mono=now, command=c, who=w, role=r_)
+                reset_refused = "nothing to reset (not latched)" if ("RESET" in cmds and not sup.latched) else None
+                if "RESET" in cmds:  # the drives' fault reset first; the supervisor's reset when they are clear
+                    auto.clear()
+                    bus.control(enable=False, fault_reset=True)
+                    ctrl_word = None
+                    pending_reset = now + 0.5
+                    cmds = [c for c in cmds if c != "RESET"]
+                if pending_reset is not None and (not any(fault) or now >= pending_reset):
+                    cmds.append("RESET")
+                    pending_reset = None
+                # ---- 3. safety
+                homed = bool(have_meas and np.all(np.abs(L_use - self.home) < 5e-4) and np.all(np.abs(V) < 1e-3)
+                             and np.allclose(L_cmd, self.home))
+                # the tracking error against the set-point sent two ticks ago (one tick of fieldbus delay
+                # and one of the drive's interpolation: what the drive could have reached by now)
+                tracking = (cmd_hist[0] - L_use) if mode in _TRACKED else np.zeros(3)
+                x = Inputs(t=now, lengths=tuple(L_use), speeds=tuple(V), forces=tuple(F), tracking=tuple(tracking),
+                           comm_ok=comm_ok, drive_fault=fault, mru_ok=mru_ok, homed=homed, singularity_margin=sing_margin)
+                stage = "safety"
+                state, mode, events = sup.step(x, cmds)
+                for e in events:
+                    rec.event(e.code, e.text, t_mono=e.t, state_from=e.state_from, state_to=e.state_to, severity=e.severity)
+                if answers:  # a command the state machine refused is answered with its refusal, not "ok"
+                    why = {e.code: e.text for e in events}
+                    for _, msg, ans in answers:
+                        c = msg.cmd if msg is not None else None
+                        hit = next((why[code] for code in refusals.get(c, ()) if code in why), None)
+                        if c == "RESET" and reset_refused:
+                            hit = reset_refused
+                        if hit and ans.get("ok"):
+                            ans.update(ok=False, error=hit, parameter="cmd", value=c, limit=f"a state that accepts {c}")
+                if (sup.latched, sup.latch_causes) != saved_latch:  # persisted, in order after its events
+                    saved_latch = (sup.latched, sup.latch_causes)
+                    lat, cau = saved_latch
+                    rec.call(lambda lat=lat, cau=cau: self.state_file.save(running=True, latched=lat, causes=cau))
+                if mode in _TRACKED and mode_prev not in _TRACKED:  # no tracking error against older commands
+                    cmd_hist.extend([L_use.copy(), L_use.copy()])
+                # ---- 4. control
+                stage = "control"
+                prev = L_cmd.copy()
+                if mode is Mode.HOMING:
+                    if mode_prev is not Mode.HOMING:
+                        L_cmd, v_cmd = L_use.copy(), np.zeros(3)
+                    L_cmd, v_cmd = ramp_step(L_cmd, v_cmd, self.home, cfg.supervisor.homing_speed_fraction * self.v_max,
+                                             self.a_max, T)
+                elif mode is Mode.TRACK and ref is not None:
+                    if mode_prev is not Mode.TRACK:
+                        fade_from, t_enter = L_cmd.copy(), now
+                    s = float(unit_profile(np.array([(now - t_enter) / self.fade_s]))[0, 0]) if self.fade_s > 0 else 1.0
+                    target = fade_from + s * (ref[0] - fade_from)
+                    # last guard: no set-point step beyond the speed limit (a glitch never becomes a jump)
+                    L_cmd = prev + np.clip(target - prev, -self.v_max * T, self.v_max * T)
+                    v_cmd = (L_cmd - prev) / T
+                elif mode is Mode.SETPOINT:
+                    if sp_new is not None or sp_q1 is None:  # a new target: from where the command is now
+                        sp_q0 = self._q_of(L_cmd)
+                        sp_q1, _, sp_T = sp_new if sp_new is not None else (sp_q0, None, 1.0)
+                        sp_t0 = now
+                    s = float(unit_profile(np.array([(now - sp_t0) / sp_T]))[0, 0])
+                    ik = kin.ik_batch((sp_q0 + s * (sp_q1 - sp_q0))[None])
+                    target = ik.lengths[0] if ik.status[0] == 0 else prev
+                    L_cmd = prev + np.clip(target - prev, -self.v_max * T, self.v_max * T)
+                    v_cmd = (L_cmd - prev) / T
+                elif mode is Mode.RAMP_NEUTRAL:
+                    L_cmd, v_cmd = ramp_step(L_cmd, v_cmd, self.home, self.v_max, self.a_max, T)
+                elif mode is Mode.HOLD_POSITION:
+                    v_cmd = np.zeros(3)
+                else:  # QUICK_STOP, DISABLED: the drives stop themselves; the command follows the legs
                     L_cmd, v_cmd = L_use.copy(), np.zeros(3)
-                L_cmd, v_cmd = ramp_step(L_cmd, v_cmd, self.home, cfg.supervisor.homing_speed_fraction * self.v_max,
-                                         self.a_max, T)
-            elif mode is Mode.TRACK and ref is not None:
-                if mode_prev is not Mode.TRACK:
-                    fade_from, t_enter = L_cmd.copy(), now
-                s = float(unit_profile(np.array([(now - t_enter) / self.fade_s]))[0, 0]) if self.fade_s > 0 else 1.0
-                target = fade_from + s * (ref[0] - fade_from)
-                # last guard: no set-point step beyond the speed limit (a glitch never becomes a jump)
-                L_cmd = prev + np.clip(target - prev, -self.v_max * T, self.v_max * T)
-                v_cmd = (L_cmd - prev) / T
-            elif mode is Mode.SETPOINT:
-                if sp_new is not None or sp_q1 is None:  # a new target: from where the command is now
-                    sp_q0 = self._q_of(L_cmd)
-                    sp_q1, _, sp_T = sp_new if sp_new is not None else (sp_q0, None, 1.0)
-                    sp_t0 = now
-                s = float(unit_profile(np.array([(now - sp_t0) / sp_T]))[0, 0])
-                ik = kin.ik_batch((sp_q0 + s * (sp_q1 - sp_q0))[None])
-                target = ik.lengths[0] if ik.status[0] == 0 else prev
-                L_cmd = prev + np.clip(target - prev, -self.v_max * T, self.v_max * T)
-                v_cmd = (L_cmd - prev) / T
-            elif mode is Mode.RAMP_NEUTRAL:
-                L_cmd, v_cmd = ramp_step(L_cmd, v_cmd, self.home, self.v_max, self.a_max, T)
-            elif mode is Mode.HOLD_POSITION:
-                v_cmd = np.zeros(3)
-            else:  # QUICK_STOP, DISABLED: the drives stop themselves; the command follows the legs
-                L_cmd, v_cmd = L_use.copy(), np.zeros(3)
-            if mode is not Mode.SETPOINT:
-                sp_q1 = None
-            mode_prev = mode
-            self._L_cmd_now = L_cmd
-            # ---- 5. outputs
-            word = ("off",) if mode is Mode.DISABLED else (("stop",) if mode is Mode.QUICK_STOP else ("on",))
-            if word != ctrl_word:
-                bus.control(enable=word != ("off",), quick_stop=word == ("stop",))
-                ctrl_word = word
-            cmd_hist.append(L_cmd.copy())
-            if has_cycle:
-                cyc = bus.cycle(L_cmd)
-            else:
-                bus.command(L_cmd)
-            if now >= pub_next or answers:  # the telemetry a console reads: at most 50 Hz
-                pub_next = now + 0.02
-                self.latest = {
-                    "t_run": now - t0, "state": state.value, "mode": mode.value, "latched": sup.latched,
-                    "causes": list(sup.latch_causes),
-                    "mru": {"roll": mru_now[0], "pitch": mru_now[1], "heave": mru_now[2], "verdict": verdict},
-                    "deck": {"roll": rpy_deck[0], "pitch": rpy_deck[1], "heave": rpy_deck[2]},
-                    "legs": {"L": L_use.tolist(), "v": V.tolist(), "F": F.tolist(), "Lcmd": L_cmd.tolist()},
-                    "pose": [float(v) for v in pose_now], "mass_kg": mass_est if math.isfinite(mass_est) else None,
-                    "loop": {"overruns": overruns, "rate_hz": cfg.runtime.rate_hz}}
-            for addr, msg, ans in answers:
-                out = {"state": state.value, "mode": mode.value, "mru": verdict, "latched": sup.latched,
-                       "causes": list(sup.latch_causes)}
-                if ans:
+                if mode is not Mode.SETPOINT:
+                    sp_q1 = None
+                mode_prev = mode
+                self._L_cmd_now = L_cmd
+                # ---- 5. outputs
+                stage = "drives-out"
+                word = ("off",) if mode is Mode.DISABLED else (("stop",) if mode is Mode.QUICK_STOP else ("on",))
+                if word != ctrl_word:
+                    bus.control(enable=word != ("off",), quick_stop=word == ("stop",))
+                    ctrl_word = word
+                cmd_hist.append(L_cmd.copy())
+                if has_cycle:
+                    cyc = bus.cycle(L_cmd)
+                else:
+                    bus.command(L_cmd)
+                if now >= pub_next or answers:  # the telemetry a console reads: at most 50 Hz
+                    pub_next = now + 0.02
+                    self.latest = {
+                        "t_run": now - t0, "state": state.value, "mode": mode.value, "latched": sup.latched,
+                        "causes": list(sup.latch_causes),
+                        "mru": {"roll": mru_now[0], "pitch": mru_now[1], "heave": mru_now[2], "verdict": verdict},
+                        "deck": {"roll": rpy_deck[0], "pitch": rpy_deck[1], "heave": rpy_deck[2]},
+                        "legs": {"L": L_use.tolist(), "v": V.tolist(), "F": F.tolist(), "Lcmd": L_cmd.tolist()},
+                        "pose": [float(v) for v in pose_now], "mass_kg": mass_est if math.isfinite(mass_est) else None,
+                        "loop": {"overruns": overruns, "rate_hz": cfg.runtime.rate_hz}}
+                for addr, msg, ans in answers:
+                    out = {"state": state.value, "mode": mode.value, "mru": verdict, "latched": sup.latched,
+                           "causes": list(sup.latch_causes)}
                     out.update(ans)
-                if isinstance(msg, dict) and str(msg.get("cmd", "")).upper() == "STATUS" and msg.get("telemetry"):
-                    since = msg.get("since", 0)
-                    since = since if isinstance(since, int) else 0
-                    out["telemetry"] = self.latest
-                    out["events"] = [e for e in list(self.events) if e["seq"] > since][-40:]
-                    if msg.get("info"):
-                        out["info"] = self.info()
-                port.reply(addr, out)
-            # ---- 6. record
-            rec.record("legs", now, np.concatenate([L_use, V, F, L_cmd]))
-            work = self.clock() - now
-            k += 1
-            over = 0
-            end = self.clock()
-            if end > t0 + k * T:  # the next deadline has passed: an overrun, skip the ticks missed
-                over = 1
-                overruns += 1
-                miss = int((end - t0) / T) - k + 1
-                skipped += max(miss, 0)
-                k += max(miss, 0)
-                if now - last_overrun_event > 10.0:
-                    rec.event("OVERRUN", f"tick took {work * 1e3:.3g} ms (period {T * 1e3:.3g} ms); {overruns} so far",
-                              t_mono=now, severity="warning")
-                    last_overrun_event = now
-            rec.record("loop", now, (period, work, over, STATE_CODES[state], MODE_CODES[mode]))
-            if n_stat < periods.size:
-                periods[n_stat], works[n_stat] = period, work
-                n_stat += 1
+                    if msg is not None and msg.cmd == "STATUS" and msg.telemetry:
+                        out["telemetry"] = self.latest
+                        out["events"] = [e for e in list(self.events) if e["seq"] > msg.since][-40:]
+                        if msg.info:
+                            out["info"] = self.info()
+                    port.reply(addr, out)
+                # ---- 6. record
+                stage = "record"
+                rec.record("legs", now, np.concatenate([L_use, V, F, L_cmd]))
+                work = self.clock() - now
+                k += 1
+                over = 0
+                end = self.clock()
+                if end > t0 + k * T:  # the next deadline has passed: an overrun, skip the ticks missed
+                    over = 1
+                    overruns += 1
+                    miss = int((end - t0) / T) - k + 1
+                    skipped += max(miss, 0)
+                    k += max(miss, 0)
+                    if now - last_overrun_event > 10.0:
+                        rec.event("OVERRUN", f"tick took {work * 1e3:.3g} ms (period {T * 1e3:.3g} ms); {overruns} so far",
+                                  t_mono=now, severity="warning")
+                        last_overrun_event = now
+                rec.record("loop", now, (period, work, over, STATE_CODES[state], MODE_CODES[mode]))
+                if n_stat < periods.size:
+                    periods[n_stat], works[n_stat] = period, work
+                    n_stat += 1
+                # ---- the loop watchdog: a streak of overruns, or one tick past the bound, while the legs may
+                # move is a coordinated stop (a late loop is a loop the drives cannot trust)
+                over_streak = over_streak + 1 if over else 0
+                if state in MOVING_STATES and (over_streak >= cfg.runtime.max_overruns or work > self.max_tick_s):
+                    why = (f"{over_streak} consecutive overruns (limit {cfg.runtime.max_overruns})"
+                           if over_streak >= cfg.runtime.max_overruns else
+                           f"a tick took {work * 1e3:.4g} ms (limit {self.max_tick_s * 1e3:.4g} ms)")
+                    for e in sup.trip(now, "LOOP_WATCHDOG", f"loop watchdog: {why}: coordinated stop"):
+                        rec.event(e.code, e.text, t_mono=e.t, state_from=e.state_from, state_to=e.state_to,
+                                  severity=e.severity)
+                    state, mode = sup.state, sup.mode(now)
+                if on_tick is not None:
+                    stage = "on_tick"
+                    on_tick(self, now)
+        except BaseException as exc:  # noqa: BLE001 - the one fail-safe path (issue 15, finding 7)
+            self._fail_safe(bus, rec, exc, stage)
+            if isinstance(exc, Exception):
+                raise RuntimeFatalError(f"the control loop stopped on {type(exc).__name__} in {stage}: {str(exc)[:200]} "
+                                        "(drives quick-stopped; the stop is latched; traceback in the event log)") from exc
+            raise
         # ---- shutdown: stop and disable the drives, record the end
         now = self.clock()
         if state in MOVING_STATES:
@@ -866,6 +1199,8 @@ class Runtime:
                                                          "min": float(p.min()) * 1e3 if p.size else math.nan},
             "work_ms": {"p50": q(w, 50) * 1e3, "p99": q(w, 99) * 1e3, "max": float(w.max()) * 1e3 if w.size else math.nan},
             "state": state.value, "latched": list(sup.latch_causes), "mru": dict(vars(mru.counts)),
+            "control": ({"accepted": port.accepted, "invalid": port.invalid, "rejected": port.rejected}
+                        if port is not None else None),
             "telemetry": dict(rec.stats),
         }
         rec.event("RUNTIME_END", f"runtime ended in {state.value}", t_mono=now, summary=self.summary)

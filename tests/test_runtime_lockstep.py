@@ -1,0 +1,437 @@
+"""The control runtime's functional behaviour in lockstep (issue 15): the loop on a virtual clock against
+the simulated drives' model and the MRU stream on the same clock (``runtime_harness.LockstepRig``).
+
+These tests assert states, latching, faults, MRU loss and recovery, set-points, authentication and the
+fail-safe path. They do not measure time: a run is deterministic (the same events at the same virtual
+times on any machine, under any load), so they run with the rest of the suite on every core. What only
+real time can show (the loop's period, a real Modbus link dying, a slow proxy, processes killed) stays in
+``test_runtime.py`` and ``test_runtime_e2e.py``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import socket
+
+import numpy as np
+import pytest
+
+from helideck.io.control_msg import ClientSession, sign
+from helideck.io.mru_udp import FaultPlan
+from helideck.io.runtime import RuntimeFatalError
+from runtime_harness import LockstepRig, codes, config, free_port, out_of_range
+
+
+def _t_of(rec, code):
+    return [e["t_mono"] for e in rec.events if e["code"] == code]
+
+
+def _deck_std(rec, t0, t1):
+    d = rec.channels["deck"]
+    m = (d["t"] >= t0) & (d["t"] < t1)
+    return np.degrees(np.std(d["roll"][m])), np.degrees(np.std(d["pitch"][m]))
+
+
+def _ship_std(rec, t0, t1):
+    d = rec.channels["mru"]
+    m = (d["t"] >= t0) & (d["t"] < t1) & (d["status"] == 0)
+    return np.degrees(np.std(d["roll"][m])), np.degrees(np.std(d["pitch"][m]))
+
+
+def _events(rec):
+    return [(e["code"], e.get("text")) for e in rec.events]
+
+
+# ------------------------------------------------------------------------------------------ determinism
+def test_a_lockstep_run_is_deterministic(tmp_path):
+    """Two runs of the same configuration give the same events at the same times and the same legs."""
+    out = []
+    for i in range(2):
+        d = tmp_path / f"r{i}"
+        d.mkdir()
+        rig = LockstepRig(d, duration_s=4.0, plan=FaultPlan(drop=0.1, reorder=0.1, seed=5))
+        s = rig.run()
+        rec = rig.recording()
+        out.append(([(e["code"], round(e["t_mono"] - rig.rt._t0, 9)) for e in rec.events if e["code"] != "RUNTIME_END"],
+                    np.column_stack([rec.channels["legs"][f"L{j}"] for j in (1, 2, 3)]), s["ticks"]))
+    assert out[0][0] == out[1][0]
+    assert out[0][2] == out[1][2] == 800
+    assert np.array_equal(out[0][1], out[1][1])
+
+
+# ------------------------------------------------------------------------------------------ MRU faults
+@pytest.mark.parametrize("fault", ["silent", "frozen", "invalid", "out_of_range"])
+@pytest.mark.parametrize("recovery", ["rearm", "auto"])
+def test_mru_fault_holds_ramps_to_neutral_then_rearm_or_resume(tmp_path, fault, recovery):
+    """A 1.5 s MRU fault while compensating: HOLD at once, the legs ramp to neutral within the speed limit
+    after hold_s. With 'rearm' (the default, REFERENCES.md A1) the MRU's return is announced and the deck
+    stays held until the operator's START; with 'auto' compensation resumes after recover_s."""
+    win = (3.0, 4.5)
+    plan = FaultPlan(**{fault: (win,)}) if fault != "out_of_range" else FaultPlan()
+    hook = out_of_range(win) if fault == "out_of_range" else None
+    port = free_port()
+    cfg = config(tmp_path, runtime={"control_port": port}, supervisor={"mru_recovery": recovery})
+    rig = LockstepRig(tmp_path, plan=plan, samples_hook=hook, duration_s=8.0, cfg=cfg)
+    if recovery == "rearm":
+        rig.at(7.0, lambda r: r.send("START"))
+    rig.run()
+    rec = rig.recording()
+    c = codes(rec)
+    assert c.index("START") < c.index("MRU_LOST") < c.index("MRU_BACK"), _events(rec)
+    verdict = {"silent": "MRU_STALE", "frozen": "MRU_FROZEN", "invalid": "MRU_INVALID", "out_of_range": "MRU_OUT_OF_RANGE"}
+    assert verdict[fault] in c
+    base = rig.schedule[0][0]
+    t_fault = rig.t_mru0 + win[0] - base
+    t_lost = _t_of(rec, "MRU_LOST")[0]
+    # detection: stale after stale_s; frozen after frozen_n samples (10 at 50 Hz); else the next sample
+    assert 0.0 <= t_lost - t_fault <= {"silent": 0.1, "frozen": 0.2}.get(fault, 0.02) + 2 * rig.rt.T
+    assert not any(k in c for k in ("QUICK_STOP", "STOPPED", "LIMIT_TRACKING", "DRIVE_FAULT"))
+    L = rec.channels["legs"]
+    V = np.column_stack([L["v1"], L["v2"], L["v3"]])
+    t_back = _t_of(rec, "MRU_BACK")[0]
+    m = (L["t"] > t_lost + rig.cfg.supervisor.hold_s + 0.05) & (L["t"] < t_back)
+    assert m.sum() > 100
+    assert np.max(np.abs(V[m])) <= 1.05 * rig.rt.v_max
+    P = np.column_stack([L["L1"], L["L2"], L["L3"]])
+    j, i = np.searchsorted(L["t"], t_back) - 1, np.searchsorted(L["t"], t_lost)
+    assert np.max(np.abs(P[j] - rig.rt.home)) < max(0.3 * np.max(np.abs(P[i] - rig.rt.home)), 0.01)
+    # back only after recover_s of good samples
+    assert t_back - (rig.t_mru0 + win[1] - base) >= rig.cfg.supervisor.recover_s - 0.05
+    lp = rec.channels["loop"]
+    from helideck.io.runtime import STATE_CODES
+    from helideck.control.supervisor import State
+
+    comp = lp["state"] == STATE_CODES[State.COMPENSATING]
+    after_back = lp["t"] > t_back + 0.05
+    if recovery == "auto":
+        assert comp[after_back].all() and rig.summary["state"] == "COMPENSATING"
+    else:  # held (no auto-resume) until the operator's START at 7 s, then compensating again
+        t_start = rig.rt._t0 + 7.0
+        held = after_back & (lp["t"] < t_start)
+        assert held.sum() > 100 and not comp[held].any()
+        assert rig.summary["state"] == "COMPENSATING" and c.count("START") == 2
+
+
+def test_udp_loss_reordering_duplication_keep_compensating(tmp_path):
+    plan = FaultPlan(drop=0.15, duplicate=0.1, reorder=0.1, seed=3)
+    rig = LockstepRig(tmp_path, plan=plan, duration_s=8.5)
+    rig.run()
+    rec = rig.recording()
+    c = codes(rec)
+    assert "START" in c and "MRU_LOST" not in c, c
+    assert rig.summary["state"] == "COMPENSATING"
+    t_start = _t_of(rec, "START")[0]
+    deck = _deck_std(rec, t_start + 2.5, t_start + 8.0)
+    ship = _ship_std(rec, t_start + 2.5, t_start + 8.0)
+    assert deck[0] < 0.35 * ship[0] and deck[1] < 0.5 * ship[1], (deck, ship)
+    # a reordered (older) sample never becomes a set-point jump
+    L = rec.channels["legs"]
+    dcmd = np.abs(np.diff(np.column_stack([L["Lcmd1"], L["Lcmd2"], L["Lcmd3"]]), axis=0))
+    assert dcmd.max() <= rig.rt.v_max * rig.rt.T * 1.0001
+
+
+# ------------------------------------------------------------------------------------------ drive faults
+def test_single_drive_fault_stops_all_three(tmp_path):
+    rig = LockstepRig(tmp_path, duration_s=6.0)
+    t = {}
+    rig.at(rig.in_state("COMPENSATING"), lambda r: t.setdefault("comp", r.clock.now()))
+    rig.at(lambda r: "comp" in t and r.clock.now() > t["comp"] + 1.5,
+           lambda r: (r.sd.inject_fault(1), t.setdefault("inj", r.clock.now())))
+    rig.run()
+    assert not rig.sd.enabled.any() and np.max(np.abs(rig.sd.vel)) < 1e-6  # all three, stopped
+    rec = rig.recording()
+    c = codes(rec)
+    assert "DRIVE_FAULT" in c and "STOPPED" in c
+    assert 0 < _t_of(rec, "DRIVE_FAULT")[0] - t["inj"] <= 3 * rig.rt.T  # the next exchanges
+    assert any("INJECTED" in str(e.get("codes")) for e in rec.events if e["code"] == "DRIVE_STATUS")
+    assert rig.summary["state"] == "FAULT" and "DRIVE_FAULT" in rig.summary["latched"]
+
+
+def test_encoder_jump_trips_the_tracking_limit(tmp_path):
+    rig = LockstepRig(tmp_path, duration_s=6.0)
+    rig.at(rig.in_state("COMPENSATING"), lambda r: None)
+    rig.at(3.5, lambda r: r.sd.inject_encoder_jump(2, 0.08))  # beyond the 0.05 m tracking limit
+    rig.run()
+    c = codes(rig.recording())
+    assert "LIMIT_TRACKING" in c or "LIMIT_STROKE" in c, c
+    assert rig.summary["state"] == "FAULT"
+
+
+@pytest.mark.parametrize("gap", ["below", "at"])
+def test_missed_drive_answers_tolerated_up_to_max_missed(tmp_path, gap):
+    """drives.max_missed consecutive unanswered exchanges of one axis (the request arrives, the answer is
+    lost: a late reply on a busy link) are tolerated; one more is COMM_LOST and a coordinated stop."""
+    n = 3
+    cfg = config(tmp_path, drives={"max_missed": n})
+    rig = LockstepRig(tmp_path, duration_s=6.0, cfg=cfg)
+    lose = n - 1 if gap == "below" else n
+    rig.at(rig.in_state("COMPENSATING"), lambda r: None)
+    for k in range(4):  # four bursts, 0.5 s apart
+        rig.at(3.0 + 0.5 * k, lambda r: r.bus.lose(1, lose))
+    rig.run()
+    c = codes(rig.recording())
+    if gap == "below":
+        assert "COMM_LOST" not in c and rig.summary["state"] == "COMPENSATING", c
+        assert "DRIVE_STATUS" in c  # the missed answers were seen (NO_ANSWER), and tolerated
+    else:
+        assert "COMM_LOST" in c and rig.summary["state"] == "FAULT"
+
+
+def test_a_dead_drive_link_stops_all_axes_before_the_drives_own_watchdog(tmp_path):
+    """Requests lost too (the link is dead for one axis): COMM_LOST after max_missed ticks, the other two
+    axes quick-stopped by the runtime; the dead axis's own watchdog stops it."""
+    rig = LockstepRig(tmp_path, duration_s=5.0)
+    t = {}
+    rig.at(3.5, lambda r: (r.bus.lose(0, 10 ** 6, request=True), t.setdefault("dead", r.clock.now())))
+    rig.run()
+    rec = rig.recording()
+    t_lost = _t_of(rec, "COMM_LOST")[0]
+    assert t_lost - t["dead"] <= (rig.cfg.drives.max_missed + 1) * rig.rt.T
+    assert t_lost - t["dead"] < rig.cfg.drives.watchdog_ms * 1e-3
+    assert not rig.sd.enabled.any() and np.max(np.abs(rig.sd.vel)) < 1e-6
+    assert rig.sd.fault[0] == 1  # WATCHDOG_EXPIRED: the dead axis stopped itself
+
+
+# ------------------------------------------------------------------------------------------ start-up
+def test_homing_from_far_does_not_trip_the_tracking_limit(tmp_path):
+    """Finding 9: legs 94 mm from home at start-up; the tracking error is measured against commands sent
+    from where the legs are, not against the home lengths."""
+    cfg = config(tmp_path, supervisor={"homing_speed_fraction": 0.5})
+    rig = LockstepRig(tmp_path, duration_s=8.0, drives_offset_m=0.094, cfg=cfg)
+    rig.run()
+    c = codes(rig.recording())
+    assert "HOMED" in c and "LIMIT_TRACKING" not in c, _events(rig.recording())
+    assert rig.summary["state"] == "COMPENSATING"
+
+
+# ------------------------------------------------------------------------------------------ STOP
+def test_stop_in_every_state_latches(tmp_path):
+    """STOP over the (signed) control port in OFF, HOMING, READY, COMPENSATING, HOLD, QUICK_STOP and FAULT:
+    each latches a stop, START does nothing (answered with the refusal), and only RESET, HOME, START
+    resume."""
+    port = free_port()
+    cfg = config(tmp_path, runtime={"commands": [], "control_port": port, "deadman_s": 0.0},
+                 supervisor={"homing_speed_fraction": 0.2})
+    rig = LockstepRig(tmp_path, cfg=cfg, duration_s=60.0, drives_offset_m=0.04, plan=FaultPlan(silent=((30.0, 60.0),)))
+    seen = []
+
+    def stop_then_start(r):
+        r.send("STOP", role="viewer")  # anyone who can see the deck can stop it
+        seen.append(r.state())
+
+    def check_latched(r):
+        assert r.rt.sup.latched, r.state()
+        r.send("START")
+
+    def reset(r):
+        r.send("RESET")
+
+    steps = []
+
+    def in_(s):
+        return rig.in_state(s)
+
+    def cycle(state_pred):
+        steps.extend([(state_pred, stop_then_start), (rig.in_state("QUICK_STOP", "FAULT"), check_latched),
+                      (rig.in_state("QUICK_STOP", "FAULT"), lambda r: None)])
+
+    rig.at(0.3, stop_then_start)
+    rig.at(in_("QUICK_STOP"), check_latched)
+    rig.at(0.8, reset)
+    rig.at(in_("OFF"), lambda r: r.send("HOME"))
+    rig.at(in_("HOMING"), stop_then_start)
+    rig.at(in_("QUICK_STOP"), check_latched)
+    rig.at(lambda r: r.rt.sup.latched and r.state() == "QUICK_STOP" and abs(r.sd.vel).max() < 1e-4, reset)
+    rig.at(in_("OFF"), lambda r: r.send("HOME"))
+    rig.at(in_("READY"), stop_then_start)
+    rig.at(in_("QUICK_STOP"), check_latched)
+    rig.at(lambda r: abs(r.sd.vel).max() < 1e-4, reset)
+    rig.at(in_("OFF"), lambda r: r.send("HOME"))
+    rig.at(in_("READY"), lambda r: r.send("START"))
+    rig.at(in_("COMPENSATING"), stop_then_start)
+    rig.at(in_("QUICK_STOP"), check_latched)
+    rig.at(lambda r: abs(r.sd.vel).max() < 1e-4, reset)
+    rig.at(in_("OFF"), lambda r: r.send("HOME"))
+    rig.at(in_("READY"), lambda r: r.send("START"))
+    rig.at(lambda r: r.state() == "HOLD" and r.rt.sup.mode(r.clock.now()).value == "RAMP_NEUTRAL",
+           stop_then_start)  # the MRU goes silent at 30 s
+    rig.at(in_("QUICK_STOP"), stop_then_start)
+    rig.at(lambda r: abs(r.sd.vel).max() < 1e-4, reset)
+    rig.at(in_("OFF"), lambda r: r.send("HOME"))
+    rig.at(in_("HOMING"), lambda r: r.sd.inject_fault(0))
+    rig.at(in_("FAULT"), stop_then_start)
+    rig.at(lambda r: len(seen) == 7, lambda r: None)  # the last STOP is read on the next tick
+    rig.at(lambda r: True, lambda r: r.rt.request_exit())
+    rig.run()
+    assert seen == ["OFF", "HOMING", "READY", "COMPENSATING", "HOLD", "QUICK_STOP", "FAULT"]
+    rec = rig.recording()
+    c = codes(rec)
+    assert c.count("STOP") >= 7 and "START_IGNORED" in c
+    refused = [a for a in rig.answers() if a.get("ok") is False]
+    assert any("start ignored" in a["error"] and "reset first" in a["error"] for a in refused), refused
+    # every command carries who sent it and the role
+    cmds = [e for e in rec.events if e["code"] == "COMMAND"]
+    assert cmds and all(e.get("who", "").startswith("test-") and e.get("role") for e in cmds)
+    assert {e["role"] for e in cmds if e["command"] == "STOP"} == {"viewer"}
+
+
+# ------------------------------------------------------------------------------------------ authentication
+def _raw(port: int, data: bytes) -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.sendto(data, ("127.0.0.1", port))
+
+
+def test_the_control_port_obeys_only_authenticated_allowed_messages(tmp_path):
+    """Finding 4: unsigned commands, commands signed with another key, replays of a captured command and
+    commands beyond the sender's role change nothing; the authentic ones are executed with who and role
+    recorded."""
+    port = free_port()
+    cfg = config(tmp_path, runtime={"control_port": port, "deadman_s": 0.0})
+    rig = LockstepRig(tmp_path, cfg=cfg, duration_s=9.0)
+    other = ClientSession(os.urandom(32), "mallory", "engineer")
+    captured = {}
+
+    def attack(r):
+        for cmd in ("STOP", "HOLD", "RESET", "HOME", "START"):
+            _raw(port, json.dumps({"cmd": cmd}).encode())  # the old, unsigned protocol
+            _raw(port, other.message(cmd))  # signed with the wrong key
+        r.send("START", role="viewer")  # a viewer may not start ...
+        r.send("HOLD", role="viewer")  # ... nor hold
+
+    def capture_stop(r):
+        s = ClientSession(r.key, "test-op", "operator")
+        captured["stop"] = s.message("STOP")
+        _raw(port, captured["stop"])
+
+    rig.at(rig.in_state("COMPENSATING"), lambda r: None)
+    rig.at(3.0, attack)
+    rig.at(4.0, capture_stop)
+    rig.at(4.5, lambda r: r.send("RESET"))
+    rig.at(lambda r: r.state() == "OFF", lambda r: r.send("HOME"))
+    rig.at(lambda r: r.state() == "READY", lambda r: r.send("START"))
+    rig.at(lambda r: r.state() == "COMPENSATING", lambda r: _raw(port, captured["stop"]))  # a replay
+    rig.run()
+    rec = rig.recording()
+    c = codes(rec)
+    assert rig.summary["state"] == "COMPENSATING", _events(rec)[-10:]
+    assert c.count("STOP") == 1  # the authentic one; the replay was refused
+    assert "CONTROL_REJECTED" in c
+    refused = [e for e in rec.events if e["code"] == "COMMAND_REFUSED"]
+    assert {e["command"] for e in refused} == {"START", "HOLD"} and all(e["role"] == "viewer" for e in refused)
+    stop = next(e for e in rec.events if e["code"] == "COMMAND" and e["command"] == "STOP")
+    assert stop["who"] == "test-op" and stop["role"] == "operator"
+    assert rig.rt.summary["state"] == "COMPENSATING"
+    # the runtime answered only the authentic messages, each answer signed and matched to its request
+    ans = rig.answers()
+    assert ans and all("sid" in a and "ctr" in a for a in ans)
+
+
+def test_finding_2_one_deep_datagram_does_not_kill_the_runtime(tmp_path):
+    """3000 bytes of '[' (RecursionError in json.loads before), unsigned and signed: the runtime stays up
+    and compensating; the signed one is refused with a reason."""
+    port = free_port()
+    cfg = config(tmp_path, runtime={"control_port": port})
+    rig = LockstepRig(tmp_path, cfg=cfg, duration_s=6.0)
+    from helideck.io.control_msg import MAGIC, _mac
+
+    body = b"[" * 1900
+    rig.at(rig.in_state("COMPENSATING"), lambda r: None)
+    rig.at(4.0, lambda r: (_raw(port, b"[" * 3000), _raw(port, MAGIC + _mac(r.key, body) + body)))
+    rig.run()
+    assert rig.summary["state"] == "COMPENSATING"
+    assert "CONTROL_REJECTED" in codes(rig.recording())
+
+
+def test_finding_3_a_huge_integer_set_point_is_refused_not_raised(tmp_path):
+    port = free_port()
+    cfg = config(tmp_path, runtime={"control_port": port, "commands": ["HOME"]})
+    rig = LockstepRig(tmp_path, cfg=cfg, duration_s=5.0)
+    rig.at(rig.in_state("READY"), lambda r: r.send("SETPOINT", role="engineer", alpha_rad=10 ** 400, beta_rad=0.0,
+                                                   z_m=float(r.rt.z_home), duration_s=2.0))
+    rig.at(lambda r: r.clock.now() - r.rt._t0 > 4.0, lambda r: r.rt.request_exit())
+    rig.run()
+    ans = [a for a in rig.answers() if a.get("ok") is False]
+    assert ans and ans[0]["parameter"] == "alpha_rad" and "digits" in str(ans[0]["value"])
+    assert rig.summary["state"] == "READY"
+    with pytest.raises(Exception) as ei:  # the in-process path: the same schema, a ParameterError
+        rig.rt.command("SETPOINT", alpha_rad=10 ** 400, beta_rad=0.0, z_m=0.6, duration_s=2.0)
+    assert "alpha_rad" in str(ei.value)
+
+
+def test_fuzzed_datagrams_and_set_points_never_crash_or_command_the_runtime(tmp_path):
+    """10^4 random and malformed datagrams (unsigned, old protocol, wrong key, bit-flipped and truncated
+    signed ones, deep nesting) and 10^3 signed random set-points (any JSON types, huge integers, NaN,
+    deep nesting) sent to a compensating runtime, 16 a tick (the port's per-tick bound, so the kernel
+    drops none): it stays up and compensating, every datagram is accounted for, and none changes the
+    state."""
+    from helideck.io.control_msg import MAGIC, _mac
+
+    port = free_port()
+    cfg = config(tmp_path, runtime={"control_port": port})
+    rig = LockstepRig(tmp_path, cfg=cfg, duration_s=12.0)
+    rng = np.random.default_rng(15)
+    eng = ClientSession(rig.key, "fuzz-eng", "engineer")
+    op = ClientSession(rig.key, "fuzz-op", "operator")
+
+    def junk(i: int) -> bytes:
+        k = i % 6
+        if k == 0:
+            return rng.bytes(int(rng.integers(1, 3000)))
+        if k == 1:
+            return json.dumps({"cmd": ["STOP", "RESET", "HOLD", "HOME"][i % 4]}).encode()
+        if k == 2:
+            return ClientSession(rng.bytes(32), "x", "engineer").message(["STOP", "HOLD"][i % 2])
+        if k == 3:  # a signed HOLD with one bit flipped: the MAC no longer matches
+            d = bytearray(op.message("HOLD"))
+            j = int(rng.integers(0, len(d)))
+            d[j] ^= 1 << int(rng.integers(0, 8))
+            return bytes(d)
+        if k == 4:
+            return op.message("HOLD")[: int(rng.integers(1, 60))]
+        return MAGIC + rng.bytes(32) + b"[" * int(rng.integers(1, 2000))
+
+    def value(i: int):
+        return [10 ** int(rng.integers(20, 500)), "NaN", "Infinity", True, None, "0.1", [0.1], {"v": 0.1},
+                float(rng.normal(0, 1e3)), -(10 ** 400), "[" * 600 + "]" * 600][i % 11]
+
+    def signed_raw(fields: dict) -> bytes:
+        """A signed body written as text (NaN, Infinity and deep nesting are what a hostile client writes)."""
+        eng.ctr += 1
+        parts = [f'"{k}":{v if isinstance(v, str) and v[:1] in "N[I" else json.dumps(v)}' for k, v in fields.items()]
+        body = ('{"cmd":"SETPOINT",' + ",".join(parts) + f',"who":"fuzz-eng","role":"engineer","sid":"{eng.sid}",'
+                f'"ctr":{eng.ctr},"t":{__import__("time").time()}}}').encode()
+        return MAGIC + _mac(rig.key, body) + body
+
+    junks = [junk(i) for i in range(10_000)]
+    n_junk = len(junks)
+    sps = [signed_raw({"alpha_rad": value(i), "beta_rad": value(i + 3), "z_m": value(i + 7),
+                       "duration_s": value(i + 1)}) for i in range(1000)]
+    # interleaved at random, the set-points in their own order (their counters increase)
+    key = np.concatenate([rng.random(n_junk), np.sort(rng.random(len(sps)))])
+    allx = junks + sps
+    datagrams = [allx[i] for i in np.argsort(key, kind="stable")]
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    it = iter(datagrams)
+
+    def feed(r):
+        if r.state() == "COMPENSATING" or it.__length_hint__() < len(datagrams):
+            for d in [x for _, x in zip(range(16), it)]:
+                sock.sendto(d, ("127.0.0.1", port))
+
+    rig.each_tick.append(feed)
+    try:
+        rig.run()
+    finally:
+        sock.close()
+    rec = rig.recording()
+    c = codes(rec)
+    assert it.__length_hint__() == 0  # all sent
+    assert rig.summary["state"] == "COMPENSATING", _events(rec)[-10:]
+    assert not [x for x in c if x in ("STOP", "HOLD", "RESET", "QUICK_STOP", "FATAL", "SETPOINT")], c
+    ctl = rig.summary["control"]
+    # every datagram accounted for: the junk rejected unread (a flipped bit may land in a byte the
+    # MAC does not cover only if it is the magic, which is also rejected), the set-points refused
+    assert ctl["rejected"] == n_junk and ctl["invalid"] + ctl["accepted"] == 1000, ctl
+    assert ctl["accepted"] == sum(1 for e in rec.events if e["code"] == "SETPOINT_REFUSED")
