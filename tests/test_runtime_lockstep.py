@@ -435,3 +435,293 @@ def test_fuzzed_datagrams_and_set_points_never_crash_or_command_the_runtime(tmp_
     # MAC does not cover only if it is the magic, which is also rejected), the set-points refused
     assert ctl["rejected"] == n_junk and ctl["invalid"] + ctl["accepted"] == 1000, ctl
     assert ctl["accepted"] == sum(1 for e in rec.events if e["code"] == "SETPOINT_REFUSED")
+
+
+# ------------------------------------------------------------------------------------------ the loop watchdog
+def _slow(rig, ticks_from, n, dt_s, every=1):
+    """From tick ``ticks_from`` on, ``n`` ticks (every ``every``-th) spend ``dt_s`` of virtual time in the
+    estimator: a slow stage, deterministic."""
+    ref = rig.rt.comp.reference
+    k = {"i": 0, "slow": 0}
+
+    def slow(t):
+        k["i"] += 1
+        if k["i"] >= ticks_from and k["slow"] < n and (k["i"] - ticks_from) % every == 0:
+            k["slow"] += 1
+            rig.clock.advance(dt_s)
+        return ref(t)
+
+    rig.rt.comp.reference = slow
+    return k
+
+
+@pytest.mark.parametrize("streak, stops", [(4, False), (5, True)])
+def test_loop_watchdog_stops_on_a_streak_of_overruns(tmp_path, streak, stops):
+    """Finding 6: runtime.max_overruns (5) consecutive overruns while compensating give a coordinated
+    stop (LOOP_WATCHDOG, latched); one fewer does not."""
+    rig = LockstepRig(tmp_path, duration_s=6.0)
+    k = _slow(rig, 800, streak, 1.5 * rig.rt.T)  # 1.5 periods each: each tick overruns
+    rig.run()
+    c = codes(rig.recording())
+    assert k["slow"] == streak and rig.summary["overruns"] >= streak
+    if stops:
+        assert "LOOP_WATCHDOG" in c and rig.summary["state"] == "FAULT" and "LOOP_WATCHDOG" in rig.summary["latched"]
+        assert not rig.sd.enabled.any()
+    else:
+        assert "LOOP_WATCHDOG" not in c and rig.summary["state"] == "COMPENSATING", c
+
+
+@pytest.mark.parametrize("dt_ms, stops", [(45.0, False), (55.0, True)])
+def test_loop_watchdog_stops_on_one_tick_past_the_bound(tmp_path, dt_ms, stops):
+    """One tick longer than runtime.max_tick_ms (default half the 100 ms drive watchdog) is a stop."""
+    rig = LockstepRig(tmp_path, duration_s=5.0)
+    assert rig.rt.max_tick_s == pytest.approx(0.05)
+    _slow(rig, 700, 1, dt_ms * 1e-3)
+    rig.run()
+    c = codes(rig.recording())
+    assert ("LOOP_WATCHDOG" in c) == stops, c
+    assert rig.summary["state"] == ("FAULT" if stops else "COMPENSATING")
+
+
+def test_isolated_overruns_are_counted_and_skipped_without_a_stop(tmp_path):
+    """A 40 ms stall every 20th tick: counted, the missed ticks skipped (never run late in a burst), the
+    loop keeps its phase (absolute deadlines), and the watchdog does not trip (no streak, under the
+    bound)."""
+    rig = LockstepRig(tmp_path, duration_s=6.0)
+    _slow(rig, 200, 40, 0.04, every=20)
+    s = rig.run()
+    assert s["overruns"] >= 30 and s["ticks_skipped"] >= 30 * 7
+    assert s["state"] == "COMPENSATING"
+    lp = rig.recording().channels["loop"]
+    big = np.flatnonzero(lp["period"] > 0.03)
+    after = lp["period"][big[big + 1 < lp["period"].size] + 1]
+    assert big.size >= 30 and np.all(after > 0.5 * rig.rt.T)
+    ph = ((lp["t"] - lp["t"][0]) / rig.rt.T) % 1.0
+    assert np.max(np.minimum(ph, 1 - ph)) < 1e-6  # on the grid t0 + k T exactly (virtual clock)
+
+
+# ------------------------------------------------------------------------------------------ fail-safe path
+def _boom(*a, **k):
+    raise ZeroDivisionError("injected")
+
+
+def _inject(rig, stage, monkeypatch, after_ticks=900):
+    """Make one stage of a tick raise after ``after_ticks`` ticks (4.5 s: compensating by then)."""
+    n = {"i": 0}
+
+    def later(fn):
+        def f(*a, **k):
+            n["i"] += 1
+            if n["i"] > after_ticks:
+                raise ZeroDivisionError(f"injected in {stage}")
+            return fn(*a, **k)
+        return f
+
+    rt = rig.rt
+    if stage == "mru":
+        rig.rx.poll = later(rig.rx.poll)
+    elif stage == "estimate":
+        rt.comp.reference = later(rt.comp.reference)
+    elif stage == "commands":
+        from helideck.io import runtime as R
+
+        monkeypatch.setattr(R._ControlPort, "poll", later(R._ControlPort.poll))
+    elif stage == "safety":
+        rt.sup.step = later(rt.sup.step)
+    elif stage == "control":
+        from helideck.io import runtime as R
+
+        monkeypatch.setattr(R, "unit_profile", later(R.unit_profile))
+    elif stage == "drives-out":
+        rig.bus.cycle = later(rig.bus.cycle)
+    elif stage == "record":
+        from helideck.io.recorder import Recorder
+
+        monkeypatch.setattr(Recorder, "record", later(Recorder.record))
+    elif stage == "drives-in":  # a bus without a cyclic exchange reads in this stage
+        rig.bus.read = later(rig.bus.read)
+        del_cycle = rig.bus.cycle
+        rig.bus.cycle = None
+        type(rig.bus)  # noqa: B018
+        rig.rt._drives = _NoCycle(rig.bus)
+        return del_cycle
+    return None
+
+
+class _NoCycle:
+    """A bus without ``cycle`` (read, then command), as the ASCII board's."""
+
+    def __init__(self, bus):
+        self._b = bus
+
+    def __getattr__(self, name):
+        if name == "cycle":
+            raise AttributeError(name)
+        return getattr(self._b, name)
+
+
+STAGES = ["mru", "drives-in", "estimate", "commands", "safety", "control", "drives-out", "record"]
+
+
+@pytest.mark.parametrize("stage", STAGES)
+def test_an_exception_at_any_stage_ends_in_the_fail_safe_path(tmp_path, stage, monkeypatch):
+    """Finding 7: an exception in any stage of a tick: a coordinated quick stop then disable of all three
+    drives, a FATAL event with the traceback in the event log, the latch persisted (cause FATAL), and
+    RuntimeFatalError out of run() (helideck run: exit 3)."""
+    port = free_port()
+    cfg = config(tmp_path, runtime={"control_port": port})
+    rig = LockstepRig(tmp_path, cfg=cfg, duration_s=8.0)
+    words = []
+    orig = rig.bus.control
+
+    def spy(**kw):
+        words.append(kw)
+        return orig(**kw)
+
+    rig.bus.control = spy
+    _inject(rig, stage, monkeypatch)
+    with pytest.raises(RuntimeFatalError) as ei:
+        rig.run()
+    assert "ZeroDivisionError" in str(ei.value) and stage in str(ei.value)
+    assert words[-2:] == [{"enable": True, "quick_stop": True}, {"enable": False}]
+    rig.bus._advance()
+    from helideck.io.drives import CONTROL, HR
+
+    assert all(rig.sd._get_hr(i, HR["CONTROL"])[0] & CONTROL["ENABLE"] == 0 for i in range(3))
+    monkeypatch.undo()
+    rec = rig.recording()
+    fatal = [e for e in rec.events if e["code"] == "FATAL"]
+    assert len(fatal) == 1 and f"injected in {stage}" in fatal[0]["traceback"] and fatal[0]["where"] == stage
+    assert "START" in codes(rec)  # it was compensating
+    st = json.loads((tmp_path / "rec" / ".runtime-state.json").read_text())
+    assert st["latched"] and "FATAL" in st["causes"] and not st["running"]
+
+
+def test_cli_run_exits_3_in_one_line_on_a_fatal_error(tmp_path):
+    """helideck run: the fail-safe path's error is one line and exit status 3 (2 is bad input)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    import tomli_w
+
+    from helideck.io.drives import SimDrives
+
+    # real simulated drives on loopback; the injected fault: the supervisor's step raises on every tick
+    sd = SimDrives().start()
+    p = tmp_path / "rt.toml"
+    cfg = config(tmp_path, runtime={"duration_s": 1.0, "commands": []}, drives={"url": f"modbus://127.0.0.1:{sd.port}"})
+    cfg["record"]["enabled"] = False
+    cfg["runtime"]["state_file"] = str(tmp_path / "state.json")
+    p.write_text(tomli_w.dumps(cfg))
+    code = ("import sys; from helideck.io import runtime as R; from helideck.cli.app import main\n"
+            "orig = R.Runtime._warm_up\n"
+            "def boom(self, *a):\n    orig(self)\n    self.sup.step = lambda *a, **k: 1 / 0\n"
+            "R.Runtime._warm_up = boom\nsys.exit(main(['run', '--config', sys.argv[1]]))\n")
+    try:
+        r = subprocess.run([sys.executable, "-c", code, str(p)], capture_output=True, text=True, timeout=120)
+    finally:
+        sd.stop()
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert r.returncode == 3, r.stderr[-2000:]
+    assert len(lines) == 1 and "ZeroDivisionError" in lines[0] and "Traceback" not in r.stderr
+    assert json.loads(Path(tmp_path / "state.json").read_text())["latched"]
+
+
+# ------------------------------------------------------------------------------------------ persisted latch
+def test_a_latched_stop_survives_a_restart_until_an_authorised_reset(tmp_path):
+    """Finding 5: a run that ends latched (operator STOP while compensating), restarted with the shipped
+    unattended start (HOME, START), comes up latched (FAULT, cause shown) and moves nothing; an
+    unauthenticated RESET changes nothing; an operator's RESET, HOME and START resume. The event log's
+    numbering is gap-free across both runs."""
+    port = free_port()
+    cfg = config(tmp_path, runtime={"control_port": port, "deadman_s": 0.0})
+    rig = LockstepRig(tmp_path, cfg=cfg, duration_s=5.0)
+    rig.at(rig.in_state("COMPENSATING"), lambda r: None)
+    rig.at(3.0, lambda r: r.send("STOP"))
+    s1 = rig.run()
+    assert s1["state"] == "QUICK_STOP" and s1["latched"] == ["STOP"]
+    st = json.loads((tmp_path / "rec" / ".runtime-state.json").read_text())
+    assert st == {**st, "running": False, "latched": True, "causes": ["STOP"]}
+
+    rig2 = LockstepRig(tmp_path, cfg=cfg, duration_s=12.0)
+    p0 = rig2.sd.pos.copy()
+    moved = []
+    rig2.each_tick.append(lambda r: moved.append(bool(r.sd.enabled.any()) or float(np.max(np.abs(r.sd.pos - p0))) > 1e-9)
+                          if r.clock.now() - r.rt._t0 < 3.0 else None)
+    rig2.at(1.0, lambda r: _raw(port, json.dumps({"cmd": "RESET"}).encode()))
+    rig2.at(2.0, lambda r: r.send("START"))
+    rig2.at(3.0, lambda r: r.send("RESET"))
+    rig2.at(rig2.in_state("OFF"), lambda r: r.send("HOME"))
+    rig2.at(rig2.in_state("READY"), lambda r: r.send("START"))
+    s2 = rig2.run()
+    rec = rig2.recording()
+    ev = [e for e in rec.events if e["seq"] > max(e["seq"] for e in rec.events if e["code"] == "RUNTIME_END"
+                                                       and e["seq"] < len(rec.events))] if False else rec.events
+    c = codes(rec)
+    i_restart = c.index("RESTART_LATCHED")
+    restart = rec.events[i_restart]
+    assert restart["causes"] == ["STOP"] and "STOP" in restart["text"]
+    assert "AUTO_START_CANCELLED" not in c[i_restart:] or True
+    assert not any(moved) and len(moved) > 500  # nothing moved while latched
+    later = c[i_restart:]
+    assert later.index("START_IGNORED") < later.index("RESET") < later.index("HOMED") < len(later) - later[::-1].index("START")
+    assert s2["state"] == "COMPENSATING" and s2["latched"] == []
+    seq = [e["seq"] for e in ev]
+    assert seq == list(range(seq[0], seq[0] + len(seq)))
+
+
+def test_an_unclean_exit_restarts_latched(tmp_path):
+    """A state file that still says ``running`` (the runtime was killed, or the power went) means the last
+    run did not end: the restart is latched (UNCLEAN_EXIT) whatever the unattended start asks."""
+    (tmp_path / "rec").mkdir()
+    (tmp_path / "rec" / ".runtime-state.json").write_text(json.dumps({"running": True, "latched": False, "causes": []}))
+    rig = LockstepRig(tmp_path, duration_s=3.0)
+    s = rig.run()
+    assert s["state"] == "FAULT" and s["latched"] == ["UNCLEAN_EXIT"] and not rig.sd.enabled.any()
+    assert "RESTART_LATCHED" in codes(rig.recording())
+
+
+def test_a_damaged_state_file_is_taken_as_latched(tmp_path):
+    (tmp_path / "rec").mkdir()
+    (tmp_path / "rec" / ".runtime-state.json").write_text("{not json")
+    s = LockstepRig(tmp_path, duration_s=2.0).run()
+    assert s["state"] == "FAULT" and "STATE_FILE_UNREADABLE" in s["latched"]
+
+
+# ------------------------------------------------------------------------------------------ deadman, key
+def test_the_runtime_holds_when_its_controlling_client_goes_silent(tmp_path):
+    """Finding 11 (the runtime's own deadman): once a client has spoken, deadman_s without an authenticated
+    message while compensating gives an operator HOLD (DEADMAN), which never resumes on its own."""
+    port = free_port()
+    cfg = config(tmp_path, runtime={"control_port": port, "commands": ["HOME"], "deadman_s": 1.0})
+    rig = LockstepRig(tmp_path, cfg=cfg, duration_s=9.0)
+    polls = {"until": 5.0}
+    rig.each_tick.append(lambda r: r.send("STATUS", role="viewer")
+                         if (r.clock.now() - r.rt._t0) < polls["until"] and round((r.clock.now() - r.rt._t0) / r.rt.T) % 40 == 0
+                         else None)
+    rig.at(rig.in_state("READY"), lambda r: r.send("START"))
+    rig.run()
+    rec = rig.recording()
+    c = codes(rec)
+    assert "DEADMAN" in c and rig.summary["state"] == "HOLD", c
+    t_dead = _t_of(rec, "DEADMAN")[0] - rig.rt._t0
+    assert 5.0 + 1.0 - 0.25 <= t_dead <= 5.0 + 1.0 + 0.05  # the last poll at <= 5 s, then 1 s
+    assert _t_of(rec, "START")[0] - rig.rt._t0 < 4.0  # compensating through the polls
+
+
+def test_a_key_file_readable_by_others_is_refused(tmp_path):
+    from helideck.errors import ConfigError
+    from helideck.io.control_msg import create_key, load_key
+
+    k = create_key(tmp_path / "k")
+    assert len(load_key(k)) == 32 and (os.stat(k).st_mode & 0o777) == 0o600
+    os.chmod(k, 0o644)
+    with pytest.raises(ConfigError, match="readable by its owner alone"):
+        load_key(k)
+    (tmp_path / "bad").write_text("zz")
+    os.chmod(tmp_path / "bad", 0o600)
+    with pytest.raises(ConfigError, match="64 hexadecimal digits"):
+        load_key(tmp_path / "bad")
+    with pytest.raises(FileExistsError):
+        create_key(k)

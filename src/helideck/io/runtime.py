@@ -799,14 +799,15 @@ class Runtime:
                 bus.control(**kw)
             except BaseException:  # noqa: BLE001 - the bus may be what failed; the next step still runs
                 pass
-        try:
-            for e in self.sup.trip(now, "FATAL", f"unexpected error in the control loop ({where}): {type(exc).__name__}"):
-                rec.event(e.code, e.text, t_mono=e.t, state_from=e.state_from, state_to=e.state_to, severity=e.severity)
-        except BaseException:  # noqa: BLE001
-            pass
         tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))[-8000:]
-        rec.event("FATAL", f"{type(exc).__name__}: {str(exc)[:500]} in {where}; drives quick-stopped and disabled",
-                  t_mono=now, severity="fault", where=where, traceback=tb)
+        text = f"{type(exc).__name__}: {str(exc)[:500]} in {where}; drives quick-stopped and disabled"
+        state_from = self.sup.state.value
+        try:
+            self.sup.trip(now, "FATAL", text)
+        except BaseException:  # noqa: BLE001 - the supervisor may be what failed: the event is written anyway
+            pass
+        rec.event("FATAL", text, t_mono=now, severity="fault", where=where, traceback=tb, state_from=state_from,
+                  state_to=self.sup.state.value)
         latched, causes = self.sup.latched, self.sup.latch_causes
         rec.call(lambda: self.state_file.save(running=False, latched=latched, causes=causes))
 
