@@ -382,7 +382,9 @@ def test_to_regs_refuses_non_finite_with_its_own_error(value):
 # ------------------------------------------------------------------ the receiver on fuzzed datagrams
 @pytest.mark.parametrize("fmt", ["tss1", "em3000"])
 def test_receiver_classifies_fuzzed_datagrams(fmt):
-    """1500 fuzzed datagrams (a fifth repeating the previous one) over loopback into MruReceiver: it
+    """1500 fuzzed datagrams (a fifth repeating the previous one) over loopback into MruReceiver (its
+    rate-of-change check off: this oracle is the codecs and the per-sample classes; the rate check has
+    its own tests in test_mru_input_hardening.py): it
     yields exactly the samples a fresh decoder gets from each datagram, and classifies each as the
     module docstring says (INVALID iff the status says so; OUT_OF_RANGE beyond the limits; FROZEN
     after frozen_n identical attitudes; VALID otherwise, and only then usable as current)."""
@@ -401,7 +403,8 @@ def test_receiver_classifies_fuzzed_datagrams(fmt):
             dgs.append(b"".join(_segment(d, spec, valid, donors) for _ in range(1 + d(3))))
     max_angle, max_heave, frozen_n = math.radians(20.0), 5.0, 3
     got = []
-    with MruReceiver(fmt, max_angle_rad=max_angle, max_heave_m=max_heave, frozen_n=frozen_n, stale_s=0.05) as rx, \
+    with MruReceiver(fmt, max_angle_rad=max_angle, max_heave_m=max_heave, frozen_n=frozen_n, stale_s=0.05,
+                     max_rate_rad_s=math.inf, max_heave_rate_m_s=math.inf, max_per_poll=10000) as rx, \
             socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
         for k in range(0, len(dgs), 50):
             for dg in dgs[k:k + 50]:

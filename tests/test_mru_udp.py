@@ -125,9 +125,12 @@ def test_garbage_and_out_of_range_never_valid():
             s.sendto(rng.bytes(int(rng.integers(1, 60))), rx.address)
         s.sendto(encode_tss1_sample(AttitudeSample(0.0, math.radians(35.0), 0.0, 0.0)), rx.address)
         time.sleep(0.1)
-        got = rx.poll(1.0)
+        got = []
+        deadline = time.monotonic() + 2.0
+        while rx.counts.datagrams < 301 and time.monotonic() < deadline:
+            got += rx.poll(1.0)  # at most max_per_poll (32) a poll
         s.close()
-        assert rx.counts.datagrams == 301
+        assert rx.counts.datagrams == 301 and rx.counts.poll_limited >= 301 // 32
         assert all(c.verdict != "VALID" for c in got if abs(c.sample.roll_rad) > math.radians(30.0))
         assert any(c.verdict == "OUT_OF_RANGE" for c in got)
 
