@@ -265,10 +265,13 @@ def engineer(browser, console):
 
 
 def test_rest_roles_viewer_403_no_token_401(console):
-    """(d) A viewer may read but not command (403); no token, or an unknown one, is 401."""
+    """(d) A viewer may read and STOP, not command (403); no token, or an unknown one, is 401."""
     assert console.request("GET", "/api/info", token=TOKENS["viewer"]) == 200
     assert console.request("POST", "/api/command", {"lease": "x", "cmd": "HOME"}, TOKENS["viewer"]) == 403
-    assert console.request("POST", "/api/stop", {}, TOKENS["viewer"]) == 403
+    # a viewer's STOP passes the role check (REFERENCES.md section 6): a body it does not take is then 422,
+    # so the shared simulation is not stopped here; STOP itself is tested last, from a second page
+    assert console.request("POST", "/api/stop", {"x": 1}, TOKENS["viewer"]) == 422
+    assert console.request("POST", "/api/stop", {}) == 401
     assert console.request("POST", "/api/command", {"lease": "x", "cmd": "HOME"}) == 401
     assert console.request("POST", "/api/command", {"lease": "x", "cmd": "HOME"}, "not-a-token-0123456789") == 401
     assert console.request("GET", "/api/status") == 401

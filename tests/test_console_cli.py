@@ -1,5 +1,6 @@
-"""``helideck console`` as a user starts it (issue 10): a live simulation in its own processes, every
-listening socket on loopback, tokens in no log, a clean stop; bad input is one line and exit 2."""
+"""``helideck console`` as a user starts it (issues 10, 15): a live simulation in its own processes, every
+listening socket on loopback, tokens in no log, a clean stop; ``--runtime`` with its control key over
+TLS; bad input (a missing or readable key, remote without TLS, bad certificates) is one line and exit 2."""
 
 from __future__ import annotations
 
@@ -11,8 +12,14 @@ import time
 import urllib.request
 from pathlib import Path
 
+import os
+import ssl
+import urllib.error
+
 import psutil
 import pytest
+
+from helideck.io import control_msg as cm
 
 HELIDECK = str(Path(sys.executable).with_name("helideck"))
 TOKENS = {"viewer": "viewer-token-0123456789abcdef", "operator": "operator-token-0123456789abcdef",
@@ -35,6 +42,14 @@ def _tokens_file(tmp_path: Path) -> Path:
     (["--runtime", "127.0.0.1:notaport"], "--runtime = '127.0.0.1:notaport'"),
     (["--simulate", "default", "--port", "70000"], "--port = 70000"),
     (["--simulate", "default", "--limits", "nosuch"], "nosuch"),
+    (["--runtime", "127.0.0.1:9100"], "--control-key is needed with --runtime"),
+    (["--runtime", "127.0.0.1:9100", "--control-key", "/nonexistent.key"],
+     "--control-key = '/nonexistent.key' is invalid: must be an existing key file"),
+    (["--simulate", "default", "--control-key", "k"], "--control-key = 'k' is invalid: must be given with --runtime only"),
+    (["--simulate", "default", "--allow-remote"], "--allow-remote is invalid without TLS: must come with --tls-cert"),
+    (["--simulate", "default", "--tls-cert", "/nonexistent.pem"], "--tls-cert and --tls-key go together"),
+    (["--simulate", "default", "--tls-cert", "/nonexistent.pem", "--tls-key", "/nonexistent.key"],
+     "--tls-cert = '/nonexistent.pem' is invalid: must be a readable PEM file"),
 ])
 def test_bad_input_is_one_line_and_exit_2(args, needle, tmp_path):
     p = subprocess.run([HELIDECK, "console", *args, "--out", str(tmp_path / "o")], capture_output=True, text=True,
@@ -43,6 +58,57 @@ def test_bad_input_is_one_line_and_exit_2(args, needle, tmp_path):
     assert p.stderr.startswith("error: ") and p.stderr.count("\n") == 1 and needle in p.stderr, p.stderr
     assert "Traceback" not in p.stderr
     assert not list(tmp_path.glob("o/*"))  # nothing started, nothing written
+
+
+def test_a_control_key_others_can_read_is_refused(tmp_path):
+    k = cm.create_key(tmp_path / "control.key")
+    os.chmod(k, 0o640)
+    p = subprocess.run([HELIDECK, "console", "--runtime", "127.0.0.1:9100", "--control-key", str(k)],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and p.stderr.count("\n") == 1 and "mode 0640; chmod 600" in p.stderr, p.stderr
+    assert k.read_text().strip() not in p.stderr + p.stdout  # the key is never echoed
+
+
+def test_runtime_console_over_tls_signs_for_the_runtime(tmp_path):
+    """``--runtime`` with ``--control-key`` against a signed control port (the fake runtime of
+    test_console.py), served over TLS with ``--allow-remote`` on loopback: HTTPS with HSTS, a viewer's
+    STOP reaching the runtime signed as ``console:viewer``, plain HTTP refused, a clean Ctrl-C."""
+    from test_console import FakeRuntime, self_signed
+
+    key = cm.create_key(tmp_path / "control.key")
+    fake = FakeRuntime(cm.load_key(key), state="COMPENSATING")
+    cert, tls_key = self_signed(tmp_path)
+    p = subprocess.Popen([HELIDECK, "console", "--runtime", fake.address, "--control-key", str(key), "--allow-remote",
+                          "--tls-cert", str(cert), "--tls-key", str(tls_key), "--tokens", str(_tokens_file(tmp_path)),
+                          "--port", "0", "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = p.stdout.readline()
+        assert line, p.stderr.read()[-2000:]
+        url = json.loads(line)["url"]
+        assert url.startswith("https://127.0.0.1:")
+        trust = ssl.create_default_context(cafile=str(cert))
+        r = urllib.request.Request(url + "api/info", headers={"Authorization": "Bearer " + TOKENS["viewer"]})
+        with urllib.request.urlopen(r, timeout=10, context=trust) as f:
+            assert f.status == 200 and json.loads(f.read())["source"] == "runtime"
+            assert f.headers["Strict-Transport-Security"] == "max-age=31536000"
+        r = urllib.request.Request(url + "api/stop", data=b"{}", method="POST",
+                                   headers={"Authorization": "Bearer " + TOKENS["viewer"]})
+        with urllib.request.urlopen(r, timeout=10, context=trust) as f:
+            assert f.status == 200 and json.loads(f.read())["state"] == "QUICK_STOP"
+        assert fake.latched and [s[2:4] for s in fake.of("STOP")][:1] == [("console:viewer", "viewer")]
+        assert fake.of("STATUS") and fake.unsigned == 0
+        with pytest.raises((urllib.error.URLError, ConnectionError, OSError)):
+            urllib.request.urlopen(url.replace("https", "http") + "api/info", timeout=10).read()
+    finally:
+        p.send_signal(signal.SIGINT)
+        try:
+            rest, err = p.communicate(timeout=40)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            rest, err = p.communicate()
+        fake.close()
+    assert p.returncode == 0, err[-2000:]
+    assert not any(t in rest + err for t in TOKENS.values())
 
 
 def test_a_bad_tokens_file_is_refused(tmp_path):

@@ -315,11 +315,12 @@ function updateControls() {
   setDisabled($("release-lease"), !mine);
   for (const c of ["home", "start", "hold", "reset"]) setDisabled($(`cmd-${c}`), !mine);
   setDisabled($("sp-move"), !mine);
-  const stopOk = canControl && controllable;
+  // STOP for every role, viewer included: anyone who can see the deck can stop it (REFERENCES.md section 6)
+  const stopOk = role !== null && controllable;
   setDisabled($("stop"), !stopOk);
   const stopTitle = stopOk
     ? "Software stop request: the platform makes a quick stop and stays latched until RESET. It does not replace the hardwired emergency stop."
-    : (!controllable ? "This source (a replay) has no control." : "A viewer cannot request a stop: use an operator token, or the emergency stop.");
+    : (!controllable ? "This source (a replay) has no control." : "Not connected yet.");
   if ($("stop").title !== stopTitle) $("stop").title = stopTitle;
 
   let who;
