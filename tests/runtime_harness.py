@@ -51,8 +51,38 @@ def config(tmp_path: Path, **over) -> dict:
     return c
 
 
+class ProcDrives:
+    """``helideck sim-drives`` in a process of its own (real Modbus TCP on loopback): the real-time tests'
+    drives, never starved by this process's interpreter lock. ``stop()`` kills it (the server dies)."""
+
+    def __init__(self, *, initial_m: float, v_max: float, a_max: float, duration_s: float = 120.0) -> None:
+        import subprocess
+        import sys
+
+        self.host, self.port = "127.0.0.1", free_port(socket.SOCK_STREAM)
+        exe = str(Path(sys.executable).with_name("helideck"))
+        self.proc = subprocess.Popen([exe, "sim-drives", "--port", str(self.port), "--initial", f"{initial_m:.6f}",
+                                      "--v-max", f"{v_max:.6g}", "--a-max", f"{a_max:.6g}", "--duration", str(duration_s)],
+                                     stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
+        for line in self.proc.stderr:
+            if "listening" in line:
+                break
+        else:
+            raise RuntimeError("sim-drives did not start")
+
+    def start(self) -> "ProcDrives":
+        return self
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+        self.proc.wait(10)
+
+
 class Rig:
-    """Drives, MRU and runtime in this process (threads); ``start()``, then ``rt.command``, ``wait_state``."""
+    """The runtime in this process (a thread) against ``helideck sim-drives`` in its own process and a
+    simulated MRU stream (UDP, a sender thread): the real-time tests. ``start()``, then ``rt.command``,
+    ``wait_state``."""
 
     def __init__(self, tmp_path: Path, *, plan: FaultPlan = FaultPlan(), duration_s: float = 12.0,
                  samples_hook=None, drives_offset_m: float = 0.0, cfg: dict | None = None, mru_delay_s: float = 0.0,
@@ -62,8 +92,9 @@ class Rig:
         home = self.rt.home
         lim = self.rt.design.limits
         # the drives' own speed limit: the actuators' no-load speed, which the commands respect too
-        self.sd = SimDrives(initial_m=tuple(home + drives_offset_m), v_max=v_max or self.rt.v_max, a_max=a_max, lo_m=lim.leg_min_m,
-                            hi_m=lim.leg_max_m)
+        self.sd = ProcDrives(initial_m=float(home[0] + drives_offset_m), v_max=v_max or self.rt.v_max, a_max=a_max,
+                             duration_s=duration_s + 60.0)
+        del lim
         self.rx = MruReceiver("tss1", port=0, stale_s=self.cfg.mru.stale_s)
         samples, _ = scenario_mru_samples(self.cfg.scenario, duration_s + 5.0)
         if samples_hook is not None:
@@ -76,9 +107,10 @@ class Rig:
         self.t_mru0 = None
         self.bus = None
 
-    def start(self) -> "Rig":
+    def start(self, via_port: int | None = None) -> "Rig":
+        """Start the runtime and the MRU stream; ``via_port``: reach the drives through this port (a proxy)."""
         self.sd.start()
-        self.bus = DriveBus(self.sd.host, self.sd.port, timeout_s=self.cfg.drives.timeout_ms * 1e-3)
+        self.bus = DriveBus(self.sd.host, via_port or self.sd.port, timeout_s=self.cfg.drives.timeout_ms * 1e-3)
         self._rt_th = threading.Thread(target=self._run, daemon=True)
         self._rt_th.start()
         self._mru_th = threading.Thread(target=self._stream, daemon=True)
@@ -127,18 +159,20 @@ class LockstepRig:
 
     def __init__(self, tmp_path: Path, *, plan: FaultPlan = FaultPlan(), duration_s: float = 12.0,
                  samples_hook=None, drives_offset_m: float = 0.0, cfg: dict | None = None, mru_delay_s: float = 0.0,
-                 v_max: float | None = None, a_max: float = 30.0, key: bytes | None = None) -> None:
+                 v_max: float | None = None, a_max: float = 30.0, key: bytes | None = None, clock=None) -> None:
         from helideck.io.drives import LockstepDrives
         from helideck.io.mru_udp import ScheduledMru
         from helideck.io.runtime import VirtualClock
 
         self.cfg = runtime_config_from_mapping(cfg or config(tmp_path))
-        self.clock = VirtualClock()
+        self.clock = clock if clock is not None else VirtualClock()  # a RealClock: the same peers in real time
         self.key = key if key is not None else bytes(range(32))
         self.rt = Runtime(self.cfg, clock=self.clock, control_key=self.key)
         home, lim = self.rt.home, self.rt.design.limits
+        # the drives' model steps 1 ms on a virtual clock; on a real one 5 ms (the loop's thread pays for
+        # every step, and the drives follow a set-point over 5 ms either way)
         self.sd = SimDrives(initial_m=tuple(home + drives_offset_m), v_max=v_max or self.rt.v_max, a_max=a_max,
-                            lo_m=lim.leg_min_m, hi_m=lim.leg_max_m, dt_s=0.001)
+                            lo_m=lim.leg_min_m, hi_m=lim.leg_max_m, dt_s=0.001 if clock is None else 0.005)
         self.bus = LockstepDrives(self.sd, self.clock)
         samples, _ = scenario_mru_samples(self.cfg.scenario, duration_s + 5.0)
         if samples_hook is not None:
@@ -193,7 +227,7 @@ class LockstepRig:
 
     def answers(self) -> list[dict]:
         """Every signed answer received so far."""
-        from helideck.io.control_msg import verify
+        from helideck.io.control_msg import MAX_ANSWER, verify
 
         out = []
         self._sock.setblocking(False)
@@ -202,7 +236,7 @@ class LockstepRig:
                 d = self._sock.recv(65536)
             except (BlockingIOError, InterruptedError):
                 return out
-            out.append(json.loads(verify(self.key, d)))
+            out.append(json.loads(verify(self.key, d, max_body=MAX_ANSWER)))
 
     def recording(self):
         from helideck.io.recorder import open_recording

@@ -1,8 +1,11 @@
-"""The control runtime on loopback (issue 9): faults injected, states, event logs and deck motion asserted.
+"""The control runtime in real time (issues 9 and 15): what only real time shows.
 
-Every test starts its peers (simulated drives on Modbus TCP, a simulated MRU on UDP, the runtime) and
-stops them. The drives here are the fast rate-limited servos of ``SimDrives``; the end-to-end test
-(``test_runtime_e2e.py``) uses the drives on the project's plant models.
+The functional behaviour (states, latching, faults, MRU loss, set-points, authentication, the fail-safe
+path) is tested in lockstep on a virtual clock (``test_runtime_lockstep.py``). Here: a real Modbus
+server killed, drive answers slowed by a proxy until the loop watchdog trips, the wall clock jumping, the
+serial MRU and the LA23 board over pseudo-terminals, and the configuration checks. The drives run in a
+process of their own (``helideck sim-drives``), so this process's interpreter lock never starves them;
+the end-to-end test (``test_runtime_e2e.py``) runs every peer as a process.
 """
 
 from __future__ import annotations
@@ -13,21 +16,8 @@ import numpy as np
 import pytest
 
 from helideck.errors import ConfigError
-from helideck.io.mru_udp import FaultPlan
 from helideck.io.runtime import _rot, _rpy, runtime_config_from_mapping
-from runtime_harness import DelayProxy, Rig, codes, config, free_port, out_of_range, send_command
-
-
-def _deck_std(rec, t0, t1):
-    d = rec.channels["deck"]
-    m = (d["t"] >= t0) & (d["t"] < t1)
-    return np.degrees(np.std(d["roll"][m])), np.degrees(np.std(d["pitch"][m]))
-
-
-def _ship_std(rec, t0, t1):
-    d = rec.channels["mru"]
-    m = (d["t"] >= t0) & (d["t"] < t1) & (d["status"] == 0)
-    return np.degrees(np.std(d["roll"][m])), np.degrees(np.std(d["pitch"][m]))
+from runtime_harness import DelayProxy, Rig, codes, config
 
 
 def _t_of(rec, code):
@@ -43,99 +33,13 @@ def test_rotation_helpers_match_the_library():
         assert np.allclose(_rpy(_rot(*a)), matrix_to_rpy(rpy_to_matrix(*a)), atol=1e-12)
 
 
-# ------------------------------------------------------------------------------------------ MRU faults
-@pytest.mark.parametrize("fault", ["silent", "frozen", "invalid", "out_of_range"])
-def test_mru_fault_holds_then_ramps_to_neutral_and_recovers(tmp_path, fault):
-    """A 1.5 s MRU fault while compensating: HOLD at once, the legs ramp to neutral within the speed and
-    acceleration limits after hold_s, and compensation resumes recover_s after the MRU is good again."""
-    win = (3.0, 4.5)
-    plan = FaultPlan(**{fault: (win,)}) if fault != "out_of_range" else FaultPlan()
-    hook = out_of_range(win) if fault == "out_of_range" else None
-    rig = Rig(tmp_path, plan=plan, samples_hook=hook, duration_s=6.5).start()
-    rig.join()
-    rec = rig.recording()
-    c = codes(rec)
-    assert "START" in c and "MRU_LOST" in c and "MRU_BACK" in c, [(e["code"], e.get("text")) for e in rec.events]
-    assert c.index("START") < c.index("MRU_LOST") < c.index("MRU_BACK")
-    verdict = {"silent": "MRU_STALE", "frozen": "MRU_FROZEN", "invalid": "MRU_INVALID", "out_of_range": "MRU_OUT_OF_RANGE"}
-    assert verdict[fault] in c
-    base = rig.schedule[0][0]  # the stream's time origin (stream_udp sends the first datagram at t_mru0)
-    t_fault = rig.t_mru0 + win[0] - base
-    t_lost = _t_of(rec, "MRU_LOST")[0]
-    # detection: stale after stale_s; frozen after frozen_n samples (10 at 50 Hz); else the next sample
-    assert 0.0 <= t_lost - t_fault < {"silent": 0.2, "frozen": 0.3}.get(fault, 0.1) + 0.05
-    # no latched stop, no fault: HOLD is not a stop
-    assert not any(k in c for k in ("QUICK_STOP", "STOPPED", "LIMIT_TRACKING", "DRIVE_FAULT"))
-    # the ramp: after hold_s the legs go towards neutral within the limits
-    L = rec.channels["legs"]
-    V = np.column_stack([L["v1"], L["v2"], L["v3"]])  # as the drives report them
-    m = (L["t"] > t_lost + rig.cfg.supervisor.hold_s + 0.05) & (L["t"] < _t_of(rec, "MRU_BACK")[0])
-    assert m.sum() > 50
-    assert np.max(np.abs(V[m])) <= 1.05 * rig.rt.v_max
-    L = rec.channels["legs"]
-    j = np.searchsorted(L["t"], _t_of(rec, "MRU_BACK")[0]) - 1
-    moved_home = np.abs(np.array([L["L1"][j], L["L2"][j], L["L3"][j]]) - rig.rt.home)
-    i = np.searchsorted(L["t"], t_lost)
-    before = np.abs(np.array([L["L1"][i], L["L2"][i], L["L3"][i]]) - rig.rt.home)
-    assert np.max(moved_home) < max(0.3 * np.max(before), 0.01)
-    # back after recover_s of good samples: compensating at the end
-    assert rig.summary["state"] == "COMPENSATING"
-    assert _t_of(rec, "MRU_BACK")[0] - (rig.t_mru0 + win[1] - base) >= rig.cfg.supervisor.recover_s - 0.05
-
-
-def test_udp_loss_reordering_duplication_keep_compensating(tmp_path):
-    plan = FaultPlan(drop=0.15, duplicate=0.1, reorder=0.1, seed=3)
-    rig = Rig(tmp_path, plan=plan, duration_s=8.5).start()
-    rig.join()
-    rec = rig.recording()
-    c = codes(rec)
-    assert "START" in c and "MRU_LOST" not in c, c
-    assert rig.summary["state"] == "COMPENSATING", [(e["code"], e.get("text")) for e in rec.events][-8:]
-    t_start = _t_of(rec, "START")[0]
-    # compensation works through the faults: the deck moves a fraction of the ship (after the fade)
-    deck = _deck_std(rec, t_start + 2.5, t_start + 8.0)
-    ship = _ship_std(rec, t_start + 2.5, t_start + 8.0)
-    assert deck[0] < 0.35 * ship[0] and deck[1] < 0.5 * ship[1], (deck, ship)
-    # a reordered (older) sample never becomes a set-point jump
-    L = rec.channels["legs"]
-    dcmd = np.abs(np.diff(np.column_stack([L["Lcmd1"], L["Lcmd2"], L["Lcmd3"]]), axis=0))
-    assert dcmd.max() <= rig.rt.v_max * rig.rt.T * 1.0001
-
-
-# ------------------------------------------------------------------------------------------ drive faults
-def test_single_drive_fault_stops_all_three(tmp_path):
-    rig = Rig(tmp_path, duration_s=7.0).start()
-    rig.wait_state("COMPENSATING", 8.0)
-    time.sleep(1.5)
-    rig.sd.inject_fault(1)
-    t_inj = time.monotonic()
-    rig.wait_state("FAULT", 3.0)
-    time.sleep(0.3)
-    assert not rig.sd.enabled.any()  # the coordinated stop: all three, not only the faulted one
-    assert np.max(np.abs(rig.sd.vel)) < 1e-6
-    rig.join()
-    rec = rig.recording()
-    c = codes(rec)
-    assert "DRIVE_FAULT" in c and "STOPPED" in c
-    assert _t_of(rec, "DRIVE_FAULT")[0] - t_inj < 0.1
-    assert any("INJECTED" in str(e.get("codes")) for e in rec.events if e["code"] == "DRIVE_STATUS")
-    assert rig.summary["state"] == "FAULT" and "DRIVE_FAULT" in rig.summary["latched"]
-
-
-def test_encoder_jump_trips_the_tracking_limit(tmp_path):
-    rig = Rig(tmp_path, duration_s=6.0).start()
-    rig.wait_state("COMPENSATING", 8.0)
-    time.sleep(1.0)
-    rig.sd.inject_encoder_jump(2, 0.08)  # beyond the 0.05 m tracking limit
-    rig.wait_state("FAULT", 3.0)
-    rig.join()
-    c = codes(rig.recording())
-    assert "LIMIT_TRACKING" in c or "LIMIT_STROKE" in c, c
-    assert rig.summary["state"] == "FAULT"
+RT = {"rate_hz": 100.0}  # the real-time tests' rate: what this 2-core machine class holds with its peers beside
 
 
 def test_drive_server_killed_is_comm_lost_and_the_drives_stop(tmp_path):
-    rig = Rig(tmp_path, duration_s=6.0).start()
+    """The drives' server process is killed while compensating: COMM_LOST within the missed-exchange
+    allowance, a coordinated stop, FAULT."""
+    rig = Rig(tmp_path, duration_s=6.0, cfg=config(tmp_path, runtime=RT)).start()
     rig.wait_state("COMPENSATING", 8.0)
     time.sleep(1.0)
     rig.sd.stop()  # the drives' server dies
@@ -143,160 +47,56 @@ def test_drive_server_killed_is_comm_lost_and_the_drives_stop(tmp_path):
     rig.wait_state("FAULT", 3.0)
     rig.join()
     rec = rig.recording()
-    assert "COMM_LOST" in codes(rec)
+    assert "COMM_LOST" in codes(rec), [(e["code"], e.get("text")) for e in rec.events]
     assert _t_of(rec, "COMM_LOST")[0] - t_kill < 0.2
     assert rig.summary["state"] == "FAULT"
 
 
-def test_slow_drive_responses_overrun_but_do_not_stop(tmp_path):
-    """Responses held 6 ms each (3 per tick > the 5 ms period): the loop overruns and counts it, skips the
-    missed ticks (no burst), and keeps compensating. What is tested is the overrun, not a lost exchange
-    (test_drive_server_killed_is_comm_lost...): the timeout is 40 ms and two exchanges in a row may go
-    unanswered, since on a loaded 2-core machine a 6 ms hold in a Python proxy thread came back after
-    more than 20 ms once (a CI run: COMM_LOST, then FAULT)."""
-    rig = Rig(tmp_path, duration_s=6.0, cfg=config(tmp_path, drives={"timeout_ms": 40.0, "max_missed": 2}))
-    rig.sd.start()
+def test_slow_drive_responses_overrun_and_the_loop_watchdog_stops(tmp_path):
+    """Finding 6 on the real path: responses held 6 ms each by a proxy (3 a tick, more than the 10 ms
+    period): every tick overruns, the missed ticks are skipped (no burst), and after runtime.max_overruns
+    consecutive overruns while the legs may move the loop watchdog stops all axes (LOOP_WATCHDOG,
+    latched). The timeout (40 ms) and the missed-exchange allowance keep a late answer from being a
+    lost link: what is tested is the loop's lateness."""
+    rig = Rig(tmp_path, duration_s=4.0, cfg=config(tmp_path, runtime=RT, drives={"timeout_ms": 40.0, "max_missed": 2}))
     proxy = DelayProxy((rig.sd.host, rig.sd.port), 0.006)
-    from helideck.io.drives import DriveBus
-
-    rig.bus = DriveBus("127.0.0.1", proxy.port, timeout_s=rig.cfg.drives.timeout_ms * 1e-3)
-    rig.sd.start = lambda: rig.sd  # already started
-    orig = Rig.start
-
-    def start(self):
-        import threading
-
-        self._rt_th = threading.Thread(target=self._run, daemon=True)
-        self._rt_th.start()
-        self._mru_th = threading.Thread(target=self._stream, daemon=True)
-        self._mru_th.start()
-        return self
-
-    Rig.start = start
-    try:
-        rig.start()
-    finally:
-        Rig.start = orig
+    rig.start(via_port=proxy.port)
     s = rig.join()
     proxy.close()
-    assert s["overruns"] > 50 and s["ticks_skipped"] > 50
-    assert s["period_ms"]["p50"] > 15.0  # three held responses per tick
+    c = codes(rig.recording())
+    assert s["overruns"] >= 5 and s["ticks_skipped"] >= 5
     assert s["period_ms"]["min"] > 0.5 * 5.0  # skipped, not run late in a burst
-    assert s["state"] == "COMPENSATING", codes(rig.recording())
-    assert "OVERRUN" in codes(rig.recording())
-
-
-def test_loop_overruns_are_counted_and_skipped(tmp_path, monkeypatch):
-    """The estimator made slow (40 ms every 20th MRU sample): overruns are counted, the missed ticks
-    skipped (the next period is never short), and the loop keeps its phase (absolute deadlines)."""
-    rig = Rig(tmp_path, duration_s=6.0)
-    node = rig.rt.comp.node
-    n = {"k": 0}
-
-    def slow(t):
-        n["k"] += 1
-        if n["k"] % 20 == 0:
-            time.sleep(0.04)
-        return node(t)
-
-    rig.rt.comp.node = slow
-    rig.start()
-    s = rig.join()
-    assert s["overruns"] >= 5
-    assert s["ticks_skipped"] >= 5 * 7
-    rec = rig.recording()
-    lp = rec.channels["loop"]
-    big = np.flatnonzero(lp["period"] > 0.03)
-    assert big.size >= 5
-    # after each long tick the next starts on the grid: its period is not a burst of catch-up ticks
-    after = lp["period"][big[big + 1 < lp["period"].size] + 1]
-    assert np.all(after > 0.5 * rig.rt.T)
-    # phase: tick start times stay on t0 + k T (within scheduling noise)
-    t = lp["t"]
-    ph = ((t - t[0]) / rig.rt.T) % 1.0
-    ph = np.minimum(ph, 1 - ph)
-    assert np.median(ph) < 0.2
+    assert "LOOP_WATCHDOG" in c and "COMM_LOST" not in c, c
+    assert s["state"] == "FAULT" and s["latched"] == ["LOOP_WATCHDOG"]
+    ev = next(e for e in rig.recording().events if e["code"] == "LOOP_WATCHDOG")
+    assert "consecutive overruns" in ev["text"] or "a tick took" in ev["text"]
 
 
 def test_wall_clock_jump_changes_nothing(tmp_path, monkeypatch):
     """The wall clock jumps an hour forward and back mid-run; only time.monotonic schedules, so the
-    periods, the states and the event order are unaffected (event t_wall shows the jump)."""
+    periods, the states and the event order are unaffected. The peers are the lockstep ones on the real
+    monotonic clock (one thread: nothing else shares the loop's time)."""
     import time as _time
+
+    from helideck.io.runtime import RealClock
+    from runtime_harness import LockstepRig
 
     real = _time.time
     t_start = real()
     monkeypatch.setattr(_time, "time", lambda: real() + (3600.0 if 2.0 < real() - t_start < 4.0 else 0.0))
-    rig = Rig(tmp_path, duration_s=6.0).start()
-    s = rig.join()
-    assert s["state"] == "COMPENSATING"
+    # 50 Hz: the loop and the drives' model share one thread on a 2-core machine (the test is about the
+    # clock; the loop's timing at its rated speed is benchmarks/bench_runtime_timing.py's)
+    rig = LockstepRig(tmp_path, duration_s=6.0, clock=RealClock(), cfg=config(tmp_path, runtime={"rate_hz": 50.0},
+                                                                               drives={"watchdog_ms": 200, "timeout_ms": 50.0}))
+    s = rig.run()
+    assert s["state"] == "COMPENSATING", [(e["code"], e.get("text")) for e in rig.recording().events]
     rec = rig.recording()
     tm = [e["t_mono"] for e in rec.events]
     assert tm == sorted(tm)
     lp = rec.channels["loop"]
     assert np.all(lp["period"] < 0.2) and np.all(lp["period"] > 0)
-
-
-# ------------------------------------------------------------------------------------------ STOP
-def test_stop_in_every_state_latches(tmp_path):
-    """STOP over the control port in OFF, HOMING, READY, COMPENSATING, HOLD, QUICK_STOP and FAULT: each
-    latches a stop, nothing restarts on START, and only RESET, HOME, START resume."""
-    port = free_port()
-    cfg = config(tmp_path, runtime={"commands": [], "control_port": port}, supervisor={"homing_speed_fraction": 0.2})
-    rig = Rig(tmp_path, cfg=cfg, duration_s=40.0, drives_offset_m=0.4, plan=FaultPlan(silent=((18.0, 40.0),)))
-    rig.start()
-    seen = {}
-
-    def stop_in(state):
-        r = send_command(port, "STOP")
-        seen[state] = r
-        time.sleep(0.1)
-        assert rig.rt.sup.latched
-        assert send_command(port, "START")["state"] in ("QUICK_STOP", "FAULT")
-        time.sleep(0.1)
-        assert rig.rt.sup.state.value in ("QUICK_STOP", "FAULT")
-
-    def reset():
-        deadline = time.monotonic() + 5
-        while rig.rt.sup.state.value != "OFF":
-            send_command(port, "RESET")
-            time.sleep(0.3)
-            assert time.monotonic() < deadline
-    time.sleep(0.5)
-    assert rig.rt.sup.state.value == "OFF"
-    stop_in("OFF")
-    reset()
-    send_command(port, "HOME")
-    rig.wait_state("HOMING", 2)
-    stop_in("HOMING")
-    reset()
-    send_command(port, "HOME")
-    rig.wait_state("READY", 6)
-    stop_in("READY")
-    reset()
-    send_command(port, "HOME")
-    rig.wait_state("READY", 6)
-    send_command(port, "START")
-    rig.wait_state("COMPENSATING", 2)
-    stop_in("COMPENSATING")
-    reset()
-    send_command(port, "HOME")
-    rig.wait_state("READY", 8)
-    send_command(port, "START")
-    rig.wait_state("COMPENSATING", 2)
-    rig.wait_state("HOLD", 20)  # the MRU goes silent at 18 s
-    stop_in("HOLD")
-    stop_in("QUICK_STOP")
-    reset()
-    send_command(port, "HOME")
-    rig.wait_state("HOMING", 2)
-    rig.sd.inject_fault(0)
-    rig.wait_state("FAULT", 3)
-    stop_in("FAULT")
-    rig.rt.request_exit()
-    rig.join()
-    assert set(seen) == {"OFF", "HOMING", "READY", "COMPENSATING", "HOLD", "QUICK_STOP", "FAULT"}
-    c = codes(rig.recording())
-    assert c.count("STOP") >= 7 and "START_IGNORED" in c
+    walls = [e["t_wall"] for e in rec.events if "t_wall" in e]
+    assert walls  # the events' wall stamps are there (and may jump); the schedule did not
 
 
 # ------------------------------------------------------------------------------------------ configs
@@ -312,6 +112,15 @@ def test_stop_in_every_state_latches(tmp_path):
     ({"drives": {"url": "modbus://nohost"}}, "drives.url = 'modbus://nohost' is invalid"),
     ({"mru": {"rate": 50}}, "unknown key 'mru.rate'"),
     ({"supervisor": {"tracking_max_m": -1.0}}, "supervisor.tracking_max_m = -1 is invalid"),
+    # the missed exchanges allowed must fit inside the drives' watchdog: 5 x max(5 ms, 20 ms) = 100 ms
+    ({"drives": {"max_missed": 5}}, "drives.max_missed = 5 is invalid: must be <= 4"),
+    ({"runtime": {"max_tick_ms": 100.0}}, "runtime.max_tick_ms = 100 is invalid: must be < drives.watchdog_ms"),
+    ({"runtime": {"max_tick_ms": 4.0}}, "runtime.max_tick_ms = 4 is invalid: must be > one control period"),
+    ({"runtime": {"max_overruns": 0}}, "runtime.max_overruns = 0 is invalid"),
+    ({"runtime": {"deadman_s": -1.0}}, "runtime.deadman_s = -1 is invalid"),
+    ({"supervisor": {"mru_recovery": "sometimes"}}, "supervisor.mru_recovery = 'sometimes' is invalid"),
+    ({"mru": {"source": "host:99999"}}, "mru.source = 'host:99999' is invalid"),
+    ({"mru": {"max_per_tick": 0}}, "mru.max_per_tick = 0 is invalid"),
 ])
 def test_invalid_configs_are_refused_before_anything_starts(tmp_path, over, match):
     with pytest.raises(ConfigError) as ei:

@@ -38,8 +38,14 @@ def test_ranges_are_named_with_their_limits(rt):
     with pytest.raises(ParameterError):
         rt.command("SETPOINT", alpha_rad=1.0, beta_rad=0.0, z_m=z, duration_s=5.0)
     assert not rt._queue  # a refused set-point queues nothing
-    with pytest.raises(ParameterError, match="arguments"):
-        rt.command("START", alpha_rad=0.1)
+    with pytest.raises(ParameterError, match="alpha_rad = 0.1 is invalid: must be a known field of this command"):
+        rt.command("START", alpha_rad=0.1)  # the one command schema: START takes no fields
+    for bad in (10 ** 400, True, "0.1", float("nan"), [0.1]):  # finding 3: types checked before any arithmetic
+        with pytest.raises(ParameterError, match="alpha_rad"):
+            rt.command("SETPOINT", alpha_rad=bad, beta_rad=0.0, z_m=z, duration_s=5.0)
+    with pytest.raises(ParameterError, match="alpha_rad"):  # the check itself refuses, never raises
+        rt.check_setpoint(alpha_rad=10 ** 400, beta_rad=0.0, z_m=z, duration_s=5.0)
+    assert not rt._queue
 
 
 def test_a_corner_out_of_the_stroke_is_refused(rt):
@@ -122,8 +128,9 @@ class _FlakyBus:
 
 
 @pytest.mark.parametrize("max_missed, gaps, lost", [(1, 1, True), (3, 2, False), (3, 3, True)])
-def test_missed_answers_count_as_lost_only_beyond_max_missed(max_missed, gaps, lost):
-    cfg = runtime_config_from_mapping({"runtime": {"scenario": "lab-prototype", "rate_hz": 100.0, "commands": ["HOME"]},
+def test_missed_answers_count_as_lost_only_beyond_max_missed(max_missed, gaps, lost, tmp_path):
+    cfg = runtime_config_from_mapping({"runtime": {"scenario": "lab-prototype", "rate_hz": 100.0, "commands": ["HOME"],
+                                                   "state_file": str(tmp_path / "state.json")},
                                        "drives": {"max_missed": max_missed, "watchdog_ms": 100},
                                        "record": {"enabled": False}})
     rt = Runtime(cfg, mru=_SilentMru())

@@ -7,6 +7,8 @@ import math
 
 import numpy as np
 import pytest
+import dataclasses
+
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -15,6 +17,7 @@ from helideck.errors import ParameterError
 
 CFG = SupervisorConfig(leg_min_m=0.4631, leg_max_m=0.7631, speed_max_m_s=0.05, force_max_N=2500.0,
                        tracking_max_m=0.01, singularity_min=0.05, drive_watchdog_s=0.1, hold_s=0.5, recover_s=1.0)
+CFG_AUTO = dataclasses.replace(CFG, mru_recovery="auto")
 MID = (0.6131, 0.6131, 0.6131)
 
 
@@ -113,7 +116,8 @@ def test_reset_refused_while_a_cause_remains_or_axes_move():
 
 
 def test_mru_loss_holds_then_ramps_then_recovers():
-    sup = compensating()
+    """mru_recovery = 'auto': compensation resumes after recover_s of good MRU."""
+    sup = compensating(Supervisor(CFG_AUTO))
     s, m, ev = sup.step(ok(1.0, mru_ok=False))
     assert s is State.HOLD and m is Mode.HOLD_POSITION and ev[0].code == "MRU_LOST"
     s, m, _ = sup.step(ok(1.0 + CFG.hold_s - 0.01, mru_ok=False))
@@ -236,8 +240,32 @@ def test_operator_hold_holds_until_start_and_never_resumes_alone():
     assert s is State.COMPENSATING and m is Mode.TRACK
 
 
-def test_mru_hold_still_ramps_and_recovers_alone():
+def test_mru_loss_rearm_announces_the_return_and_waits_for_start():
+    """mru_recovery = 'rearm' (the default, REFERENCES.md A1): the MRU's return is announced once it has
+    been good for recover_s, the deck stays held (ramped to neutral) until the operator's START; a new loss
+    before the START withdraws it (a START is then ignored until the MRU is back)."""
+    assert CFG.mru_recovery == "rearm"
     sup = compensating()
+    sup.step(ok(1.0, mru_ok=False))
+    s, m, _ = sup.step(ok(1.0 + CFG.hold_s + 0.01, mru_ok=False))
+    assert s is State.HOLD and m is Mode.RAMP_NEUTRAL
+    sup.step(ok(3.0))
+    s, m, ev = sup.step(ok(3.0 + CFG.recover_s + 0.01))
+    assert s is State.HOLD and m is Mode.RAMP_NEUTRAL and [e.code for e in ev] == ["MRU_BACK"]
+    s, m, ev = sup.step(ok(10.0))  # never on its own
+    assert s is State.HOLD and not ev
+    s, m, ev = sup.step(ok(10.1, mru_ok=False))  # lost again: the re-arm is withdrawn
+    assert [e.code for e in ev] == ["MRU_LOST"]
+    s, _, ev = sup.step(ok(10.2, mru_ok=False), [Command.START])
+    assert s is State.HOLD and ev[-1].code == "START_IGNORED"
+    sup.step(ok(11.0))
+    sup.step(ok(11.0 + CFG.recover_s + 0.01))
+    s, m, ev = sup.step(ok(12.5), [Command.START])
+    assert s is State.COMPENSATING and m is Mode.TRACK and ev[-1].code == "START"
+
+
+def test_mru_hold_still_ramps_and_recovers_alone():
+    sup = compensating(Supervisor(CFG_AUTO))
     s, m, _ = sup.step(ok(1.0, mru_ok=False))
     assert s is State.HOLD and m is Mode.HOLD_POSITION
     s, m, _ = sup.step(ok(1.0 + CFG.hold_s + 0.01, mru_ok=False))

@@ -44,12 +44,13 @@ from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictFloat, Stri
 
 from helideck.errors import ConfigError, ParameterError
 
-__all__ = ["MAGIC", "MAX_BODY", "MAX_DATAGRAM", "ROLES", "ROLE_OF_COMMAND", "AuthError", "validate_command",
+__all__ = ["MAGIC", "MAX_BODY", "MAX_ANSWER", "MAX_DATAGRAM", "ROLES", "ROLE_OF_COMMAND", "AuthError", "validate_command",
            "role_allows", "sign", "verify", "load_key", "create_key", "ReplayGuard", "ClientSession", "parse_body"]
 
 MAGIC = b"HDK1"
 _MAC_N = 32
-MAX_BODY = 2048  #: bytes of JSON body: every valid command fits in a few hundred
+MAX_BODY = 2048  #: bytes of a request's JSON body: every valid command fits in a few hundred
+MAX_ANSWER = 60000  #: bytes of an answer's body (a STATUS with telemetry, events and info; one UDP datagram)
 MAX_DATAGRAM = len(MAGIC) + _MAC_N + MAX_BODY
 ROLES = ("viewer", "operator", "engineer")
 _RANK = {r: i for i, r in enumerate(ROLES)}
@@ -181,19 +182,22 @@ def _mac(key: bytes, body: bytes) -> bytes:
     return hmac.new(key, MAGIC + body, hashlib.sha256).digest()
 
 
-def sign(key: bytes, obj: dict) -> bytes:
-    """The datagram for ``obj`` (compact JSON, NaN refused)."""
+def sign(key: bytes, obj: dict, *, max_body: int = MAX_BODY) -> bytes:
+    """The datagram for ``obj`` (compact JSON, NaN refused); ``max_body``: :data:`MAX_BODY` for a
+    request, :data:`MAX_ANSWER` for an answer."""
     body = json.dumps(obj, separators=(",", ":"), allow_nan=False).encode("utf-8")
-    if len(body) > MAX_BODY:
-        raise ParameterError("message", f"<{len(body)} bytes>", f"at most {MAX_BODY} bytes")
+    if len(body) > max_body:
+        raise ParameterError("message", f"<{len(body)} bytes>", f"at most {max_body} bytes")
     return MAGIC + _mac(key, body) + body
 
 
-def verify(key: bytes, datagram: bytes) -> bytes:
-    """The body of an authentic datagram, or :class:`AuthError`. Nothing of the body is parsed here."""
-    if not isinstance(datagram, (bytes, bytearray)) or len(datagram) > MAX_DATAGRAM:
+def verify(key: bytes, datagram: bytes, *, max_body: int = MAX_BODY) -> bytes:
+    """The body of an authentic datagram, or :class:`AuthError`. Nothing of the body is parsed here.
+    ``max_body`` as :func:`sign` (a client verifying answers passes :data:`MAX_ANSWER`)."""
+    limit = len(MAGIC) + _MAC_N + int(max_body)
+    if not isinstance(datagram, (bytes, bytearray)) or len(datagram) > limit:
         raise AuthError("datagram", f"<{len(datagram) if hasattr(datagram, '__len__') else '?'} bytes>",
-                        f"at most {MAX_DATAGRAM} bytes")
+                        f"at most {limit} bytes")
     if len(datagram) < len(MAGIC) + _MAC_N or datagram[:4] != MAGIC:
         raise AuthError("datagram", "<unsigned>", "signed with the control key (HDK1 + HMAC-SHA256)")
     mac, body = bytes(datagram[4:4 + _MAC_N]), bytes(datagram[4 + _MAC_N:])
@@ -249,7 +253,7 @@ class ClientSession:
                                "ctr": self.ctr, "t": time.time()})
 
     def answer(self, datagram: bytes) -> dict:
-        body = verify(self.key, datagram)
+        body = verify(self.key, datagram, max_body=MAX_ANSWER)
         return json.loads(body.decode("utf-8"))
 
 

@@ -408,6 +408,10 @@ class LockstepDrives:
 
     def _advance(self) -> None:
         now = float(self.clock.now())
+        if not self.sd.enabled.any() and not np.any(self.sd.vel) and now - self._t > 10 * self.sd.dt:
+            # disabled and at rest, nothing changes but the time: skip to it (on a real clock the set-up
+            # before the loop's first tick would otherwise be stepped through in that tick)
+            self._t = now - self.sd.dt
         while self._t + self.sd.dt <= now + 1e-12:
             self._t += self.sd.dt
             self.sd._tick(self._t)
@@ -424,6 +428,10 @@ class LockstepDrives:
         return True, True
 
     def connect(self) -> bool:
+        """The run starts: the drives' model (at rest, disabled) is brought to the clock's time without
+        stepping (on a real clock the set-up before the run would otherwise be stepped through at once)."""
+        self._t = max(self._t, float(self.clock.now()))
+        self.sd._tick(self._t)
         return True
 
     def close(self) -> None:

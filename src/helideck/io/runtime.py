@@ -440,10 +440,10 @@ class _ControlPort:
         return out, rejects
 
     def reply(self, addr, obj: dict) -> None:
-        from helideck.io.control_msg import finite_json, sign
+        from helideck.io.control_msg import MAX_ANSWER, finite_json, sign
 
         try:
-            self.sock.sendto(sign(self.key, finite_json(obj)), addr)
+            self.sock.sendto(sign(self.key, finite_json(obj), max_body=MAX_ANSWER), addr)
         except (OSError, ValueError, TypeError, ParameterError):
             pass
 
@@ -711,7 +711,9 @@ class Runtime:
         for k in range(3):
             self.comp.update(t + k * 0.02, 0.01, 0.01, 0.0, 0.0)
         self.comp.node(0.05)
-        self.comp.reference(0.06)
+        self.comp.update(0.06, 0.011, 0.01, 0.001, 0.0)
+        self.comp.node(0.07)  # a second node: the speed-limited heave's kernel (_rate_limit_kernel) runs only then
+        self.comp.reference(0.08)
         self.comp.reset()
         fk = self.kin.fk_batch(self.home[None], check_stroke=False)
         _cond(self.kin, fk.pose[0])
@@ -896,6 +898,7 @@ class Runtime:
                     break
                 period = (now - t_prev) if t_prev is not None else T
                 t_prev = now
+                state_begin = state
                 # ---- 1. inputs
                 stage = "mru"
                 new_valid = False
@@ -1168,7 +1171,9 @@ class Runtime:
                 # ---- the loop watchdog: a streak of overruns, or one tick past the bound, while the legs may
                 # move is a coordinated stop (a late loop is a loop the drives cannot trust)
                 over_streak = over_streak + 1 if over else 0
-                if state in MOVING_STATES and (over_streak >= cfg.runtime.max_overruns or work > self.max_tick_s):
+                # (the legs under command through the tick: moving when it began and when it ended)
+                if state_begin in MOVING_STATES and state in MOVING_STATES and (
+                        over_streak >= cfg.runtime.max_overruns or work > self.max_tick_s):
                     why = (f"{over_streak} consecutive overruns (limit {cfg.runtime.max_overruns})"
                            if over_streak >= cfg.runtime.max_overruns else
                            f"a tick took {work * 1e3:.4g} ms (limit {self.max_tick_s * 1e3:.4g} ms)")
