@@ -25,14 +25,29 @@ import re
 import struct
 import sys
 
+#: The modules each atheris target instruments (only the code under test: everything else runs at full
+#: speed). The MCAP reader is the recorder's ``_read_segment`` on top of the ``mcap`` package's record
+#: parser, so both are instrumented for that target.
+UNDER_TEST = {"tss1": ("helideck.io.mru_codecs",), "em3000": ("helideck.io.mru_codecs",),
+              "modbus": ("helideck.io.drives",), "control": ("helideck.io.control_msg",),
+              "console_ws": ("helideck.io.console",),
+              "mcap": ("helideck.io.recorder", "mcap.data_stream", "mcap.records", "mcap.stream_reader",
+                       "mcap.exceptions")}
+
 if __name__ == "__main__":  # instrument the module under test before anything imports it
     import importlib
 
     import atheris
 
-    _UNDER_TEST = "helideck.io.drives" if sys.argv[1:2] == ["modbus"] else "helideck.io.mru_codecs"
-    with atheris.instrument_imports(include=[_UNDER_TEST]):
-        importlib.import_module(_UNDER_TEST)
+    _UNDER_TEST = UNDER_TEST.get(sys.argv[1] if len(sys.argv) > 1 else "", ())
+    # atheris instruments whole top-level packages (``helideck``, ``mcap``) that are imported inside the
+    # block: the project modules the code under test imports are imported first, uninstrumented
+    for _m in ("numpy", "helideck.errors", "helideck.io.atomic", "helideck.io.eventlog", "helideck.io.control_msg"):
+        if _m not in _UNDER_TEST:
+            importlib.import_module(_m)
+    with atheris.instrument_imports(include=list(_UNDER_TEST)):
+        for _m in _UNDER_TEST:
+            importlib.import_module(_m)
 
 import numpy as np  # noqa: E402
 
@@ -576,6 +591,625 @@ def target_modbus(data: bytes) -> None:
 TARGETS = {"tss1": target_tss1, "em3000": target_em3000, "modbus": target_modbus}
 
 
+# ================================================================== issue 15: control port, console, MCAP reader
+# The runtime's control port, the console's websocket/REST parser and the recorder's MCAP segment reader, with
+# references written from their documented contracts (control_msg's and parse_client_message's docstrings, the
+# recorder's reading section), not from the code. ``_Take`` replaces atheris's FuzzedDataProvider in these
+# targets, so the CI regression run of the corpus (tests/test_fuzz_parsers.py) needs no atheris.
+import hashlib  # noqa: E402
+import hmac  # noqa: E402
+import json  # noqa: E402
+import os  # noqa: E402
+import resource  # noqa: E402
+import time  # noqa: E402
+
+from helideck.io import control_msg as cm  # noqa: E402
+from helideck.io.console import MAX_BODY as CONSOLE_MAX_BODY  # noqa: E402
+from helideck.io.console import MAX_DEPTH, Lease, Tokens, parse_client_message  # noqa: E402
+from helideck.io.recorder import MESSAGE_ENCODING, LogCorruptError, _read_segment, _schema_json  # noqa: E402
+
+#: The fixed key of the fuzzed control port (a test key, never a real one) and the fixed wall clock of its
+#: replay guard: a corpus file means the same thing on every run.
+CONTROL_KEY = bytes(range(0xA0, 0xC0))
+FUZZ_NOW = 1_700_000_000.0
+#: Wall-clock bound on one input of any of these targets, uninstrumented or under atheris (measured: well under
+#: 10 ms; the bound only catches pathological inputs, e.g. a quadratic parse).
+INPUT_TIME_BOUND_S = 1.0
+#: ru_maxrss growth allowed while one MCAP input is read (the reader's memory is bounded by the file size for its
+#: records and by zstd's maximum ratio, 2^15 : 1, for a chunk's content; see docs/fuzzing.md).
+MCAP_RSS_BOUND_MB = 512
+ZSTD_MAX_RATIO = 1 << 15
+
+
+class _Take:
+    """Deterministic draws from the tail of a fuzz input: each call consumes bytes; past the end, zeros."""
+
+    def __init__(self, data: bytes) -> None:
+        self.b, self.i = bytes(data), 0
+
+    def byte(self) -> int:
+        v = self.b[self.i] if self.i < len(self.b) else 0
+        self.i += 1
+        return v
+
+    def int(self, lo: int, hi: int) -> int:
+        """An integer in [lo, hi] from as many bytes as the span needs."""
+        span, v, n = hi - lo + 1, 0, 0
+        while (1 << (8 * n)) < span:
+            v, n = (v << 8) | self.byte(), n + 1
+        return lo + v % span
+
+    def bytes(self, n: int) -> bytes:
+        out = self.b[self.i:self.i + n]
+        self.i += n
+        return out
+
+    def rest(self) -> bytes:
+        out = self.b[self.i:]
+        self.i = len(self.b)
+        return out
+
+
+def _bounded(t0: float, what: str) -> None:
+    dt = time.perf_counter() - t0
+    assert dt < INPUT_TIME_BOUND_S, f"{what}: one input took {dt:.3f} s (bound {INPUT_TIME_BOUND_S} s)"
+
+
+# ------------------------------------------------------------------ control port: reference
+_AUTH_KEYS = ("who", "role", "sid", "ctr", "t")
+_CMD_KEYS = {"HOME": (), "START": (), "STOP": (), "RESET": (), "HOLD": (), "STATUS": ("telemetry", "info", "since"),
+             "SETPOINT": ("alpha_rad", "beta_rad", "z_m", "duration_s")}
+_WHO_RE = re.compile(r"[A-Za-z0-9_.:@+\-]{1,64}")
+_SID_RE = re.compile(r"[0-9a-f]{8,32}")
+
+
+def control_sign(body: bytes) -> bytes:
+    """The wire format of control_msg's docstring: ``HDK1 || HMAC-SHA256(key, HDK1 || body) || body``."""
+    return b"HDK1" + hmac.new(CONTROL_KEY, b"HDK1" + body, hashlib.sha256).digest() + body
+
+
+def ref_authentic(dg: bytes) -> bool:
+    """Whether a datagram is authentic: 36 to 36 + 2048 bytes, the magic, and the MAC of the rest."""
+    dg = bytes(dg)
+    return (36 <= len(dg) <= 36 + 2048 and dg[:4] == b"HDK1"
+            and hmac.compare_digest(dg[4:36], hmac.new(CONTROL_KEY, b"HDK1" + dg[36:], hashlib.sha256).digest()))
+
+
+def _json_depth(text: str) -> int:
+    """The deepest nesting of ``[``/``{`` outside string literals (the JSON grammar's; no recursion)."""
+    depth = top = 0
+    in_str = esc = False
+    for ch in text:
+        if in_str:
+            if esc:
+                esc = False
+            elif ch == "\\":
+                esc = True
+            elif ch == '"':
+                in_str = False
+        elif ch == '"':
+            in_str = True
+        elif ch in "[{":
+            depth += 1
+            top = max(top, depth)
+        elif ch in "]}":
+            depth -= 1
+    return top
+
+
+def _reject_constant(name):
+    raise ValueError(name)
+
+
+def _num(v) -> bool:
+    return type(v) is int or (type(v) is float and math.isfinite(v))  # (isfinite of a huge int overflows)
+
+
+def ref_command(body: bytes) -> dict | None:
+    """What parse_body must accept, as the model's full field dict (``model_dump()``), or None: at most 2048
+    bytes of UTF-8 JSON without NaN/Infinity, a flat object of at most 16 keys, ``cmd`` one of the seven
+    (case-insensitive), no other keys than the command's and the authentication fields, each of its type (ints
+    and floats strict: no booleans, no numeric strings) and within its bounds; a missing optional field takes
+    its default."""
+    if len(body) > 2048:
+        return None
+    try:
+        text = bytes(body).decode("utf-8")
+    except UnicodeDecodeError:
+        return None
+    if _json_depth(text) > 1:  # every command is one flat object: anything nested is refused
+        return None
+    try:
+        obj = json.loads(text, parse_constant=_reject_constant)
+    except ValueError:
+        return None
+    if not isinstance(obj, dict) or len(obj) > 16:
+        return None
+    c = obj.get("cmd")
+    cmd = c.upper() if isinstance(c, str) and len(c) <= 16 else c
+    if cmd not in _CMD_KEYS or set(obj) - {"cmd", *_AUTH_KEYS, *_CMD_KEYS[cmd]}:
+        return None
+    out = {k: None for k in _AUTH_KEYS}
+    for k in _AUTH_KEYS:
+        v = obj.get(k)
+        if v is None:
+            continue
+        ok = {"who": lambda v: type(v) is str and _WHO_RE.fullmatch(v),
+              "role": lambda v: v in ("viewer", "operator", "engineer") and type(v) is str,
+              "sid": lambda v: type(v) is str and _SID_RE.fullmatch(v),
+              "ctr": lambda v: type(v) is int and 0 <= v <= 2 ** 53,
+              "t": lambda v: type(v) in (int, float) and 0.0 <= v <= 1e11}[k](v)
+        if not ok:
+            return None
+        out[k] = float(v) if k == "t" else v
+    out["cmd"] = cmd
+    if cmd == "STATUS":
+        for k, default in (("telemetry", False), ("info", False)):
+            v = obj.get(k, default)
+            if type(v) is not bool:
+                return None
+            out[k] = v
+        v = obj.get("since", 0)
+        if type(v) is not int or not 0 <= v <= 2 ** 53:
+            return None
+        out["since"] = v
+    elif cmd == "SETPOINT":
+        for k in _CMD_KEYS[cmd]:
+            v = obj.get(k)
+            if not (_num(v) and -1e6 <= v <= 1e6):
+                return None
+            out[k] = v
+    return out
+
+
+def ref_fresh(m: dict) -> bool:
+    """ReplayGuard on a fresh session: every authentication field present, time within 30 s of the clock."""
+    return all(m[k] is not None for k in _AUTH_KEYS) and abs(m["t"] - FUZZ_NOW) <= 30.0
+
+
+def _typed(d: dict) -> dict:
+    """Values with their types (1 and 1.0, 0.0 and -0.0 differ)."""
+    return {k: (type(v).__name__, repr(v)) for k, v in d.items()}
+
+
+def ref_echo(body: bytes) -> dict:
+    """The ``sid``/``ctr`` an invalid but authentic body is answered with, when it can be read."""
+    try:
+        text = bytes(body).decode("utf-8")
+        if _json_depth(text) > 200:
+            return {}
+        o = json.loads(text)
+    except ValueError:
+        return {}
+    if not isinstance(o, dict):
+        return {}
+    return {k: o[k] for k in ("sid", "ctr") if type(o.get(k)) in (str, int)}
+
+
+# ------------------------------------------------------------------ control port: the real port, no socket
+class _FakeUdp:
+    """Stands in for the port's socket: ``recvfrom`` hands out the queued datagrams, then BlockingIOError."""
+
+    ADDR = ("127.0.0.1", 40999)
+
+    def __init__(self) -> None:
+        self.inbox: list[bytes] = []
+        self.sent: list[tuple[bytes, tuple]] = []
+
+    def recvfrom(self, n: int):
+        if not self.inbox:
+            raise BlockingIOError
+        return self.inbox.pop(0)[:n], self.ADDR
+
+    def sendto(self, data: bytes, addr) -> int:
+        self.sent.append((bytes(data), addr))
+        return len(data)
+
+    def close(self) -> None:
+        pass
+
+
+_PORT = None
+
+
+def control_port():
+    """One :class:`helideck.io.runtime._ControlPort` (the runtime's real datagram path) whose socket is a
+    :class:`_FakeUdp`: its bound socket is closed and replaced (there is no public seam; see docs/fuzzing.md)."""
+    global _PORT
+    if _PORT is None:
+        from helideck.io.runtime import _ControlPort
+
+        port = _ControlPort(0, CONTROL_KEY)
+        port.sock.close()
+        port.sock = _FakeUdp()
+        _PORT = port
+    return _PORT
+
+
+def check_answer(sent: list, echo: dict, ok: bool) -> dict:
+    """The port sent exactly one answer, signed with the key, within MAX_ANSWER, JSON, echoing sid/ctr."""
+    assert len(sent) == 1, sent
+    dg, addr = sent[0]
+    assert addr == _FakeUdp.ADDR and len(dg) <= 36 + cm.MAX_ANSWER, (addr, len(dg))
+    assert dg[:4] == b"HDK1" and hmac.compare_digest(dg[4:36], hmac.new(CONTROL_KEY, b"HDK1" + dg[36:],
+                                                                         hashlib.sha256).digest())
+    ans = json.loads(dg[36:].decode("utf-8"))
+    assert ans["ok"] is ok and all(ans.get(k) == v for k, v in echo.items()), (ans, echo)
+    return ans
+
+
+def check_control_datagram(dg: bytes) -> str:
+    """One datagram through the control layer and the runtime's port; returns the outcome ("rejected",
+    "invalid", "stale", "accepted"). Invariants:
+
+    * ``verify`` returns the body exactly when the reference calls the datagram authentic, else AuthError;
+    * ``parse_body`` accepts exactly the reference's commands (else ParameterError, nothing else), and an
+      accepted model has the reference's fields and types and re-validates to an equal model from
+      ``model_dump(exclude_none=True)``;
+    * ``ReplayGuard.check`` passes exactly the reference's fresh messages (else AuthError); the same message
+      again is refused (replay) and its successor counter passes;
+    * ``_ControlPort.poll`` never raises, counts the datagram once in the right counter, and its result
+      gives a signed answer (:func:`check_answer`) unless it was refused unauthenticated;
+    * one datagram costs less than INPUT_TIME_BOUND_S.
+    """
+    from helideck.io.runtime import _refusal
+
+    t0 = time.perf_counter()
+    dg = bytes(dg)
+    authentic = ref_authentic(dg)
+    try:
+        body = cm.verify(CONTROL_KEY, dg)
+    except ParameterError as e:
+        assert type(e) is cm.AuthError, f"verify raised {type(e).__name__}, not AuthError: {e}"
+        assert not authentic, f"verify refused an authentic datagram: {e}"
+        outcome = "rejected"
+    else:
+        assert authentic and body == dg[36:], "verify accepted a datagram that is not authentic"
+        ref = ref_command(body)
+        try:
+            msg = cm.parse_body(body)
+        except ParameterError as e:
+            assert ref is None, f"parse_body refused a valid command {body[:200]!r}: {e}"
+            outcome = "invalid"
+        else:
+            assert ref is not None, f"parse_body accepted an invalid command {body[:200]!r}: {msg!r}"
+            assert _typed(msg.model_dump()) == _typed(ref), (msg.model_dump(), ref)
+            again = cm.validate_command(msg.model_dump(exclude_none=True))
+            assert again == msg and _typed(again.model_dump()) == _typed(msg.model_dump()), (again, msg)
+            guard = cm.ReplayGuard(wall=lambda: FUZZ_NOW)
+            try:
+                guard.check(msg)
+            except ParameterError as e:
+                assert type(e) is cm.AuthError, f"ReplayGuard raised {type(e).__name__}: {e}"
+                assert not ref_fresh(ref), f"ReplayGuard refused a fresh message {ref}: {e}"
+                outcome = "stale"
+            else:
+                assert ref_fresh(ref), f"ReplayGuard passed a message that is not fresh: {ref}"
+                try:
+                    guard.check(msg)
+                except cm.AuthError:
+                    pass
+                else:
+                    raise AssertionError(f"ReplayGuard passed a replayed message: {ref}")
+                guard.check(msg.model_copy(update={"ctr": msg.ctr + 1}))
+                outcome = "accepted"
+    # the runtime's port: same datagram, same verdict, never an exception, an answer when authentic
+    port = control_port()
+    port.guard = cm.ReplayGuard(wall=lambda: FUZZ_NOW)
+    port.sock.inbox[:] = [dg]
+    port.sock.sent.clear()
+    before = (port.rejected, port.invalid, port.accepted)
+    out, rejects = port.poll()
+    after = (port.rejected, port.invalid, port.accepted)
+    want = {"rejected": (1, 0, 0), "stale": (1, 0, 0), "invalid": (0, 1, 0), "accepted": (0, 0, 1)}[outcome]
+    assert tuple(a - b for a, b in zip(after, before)) == want, (outcome, before, after)
+    assert len(out) + len(rejects) == 1 and not port.sock.inbox, (out, rejects)
+    if out:
+        addr, msg, err, echo = out[0]
+        assert addr == _FakeUdp.ADDR and set(echo) <= {"sid", "ctr"}
+        if outcome == "invalid":
+            assert msg is None and isinstance(err, ParameterError) and not isinstance(err, cm.AuthError), err
+            assert echo == ref_echo(dg[36:]), (echo, ref_echo(dg[36:]))
+            ans = {"ok": True, **echo}
+            ans.update(_refusal(err))  # as the runtime's loop answers a refusal
+            port.reply(addr, ans)
+            check_answer(port.sock.sent, echo, ok=False)
+        else:
+            assert err is None and msg is not None and echo == {"sid": msg.sid, "ctr": msg.ctr}, (msg, echo)
+            port.reply(addr, {"ok": True, **echo, "state": "IDLE", "cmd": msg.cmd})
+            check_answer(port.sock.sent, echo, ok=True)
+    else:
+        assert isinstance(rejects[0], str) and len(rejects[0]) < 1000, rejects
+        assert not port.sock.sent
+    _bounded(t0, "control")
+    return outcome
+
+
+#: Authentication fields of a fresh message at FUZZ_NOW (the fuzz targets' clock).
+FUZZ_AUTH = {"who": "fuzz:test", "role": "engineer", "sid": "0123456789abcdef", "ctr": 7, "t": FUZZ_NOW}
+_AUTH_JSON = json.dumps(FUZZ_AUTH, separators=(",", ":"))[1:-1].encode()
+#: Mode 2's bodies: fuzz bytes in one slot of a valid command (a number, the since counter, cmd, free tail).
+CONTROL_TEMPLATES = (
+    (b'{"cmd":"SETPOINT","alpha_rad":', b',"beta_rad":0.01,"z_m":0,"duration_s":2.0,' + _AUTH_JSON + b"}"),
+    (b'{"cmd":"STATUS","telemetry":true,"since":', b"," + _AUTH_JSON + b"}"),
+    (b'{"cmd":', b"," + _AUTH_JSON + b"}"),
+    (b"{" + _AUTH_JSON + b",", b""),
+)
+
+
+def control_datagram(data: bytes) -> bytes:
+    """The datagram a ``control`` input stands for; its first byte (mod 4) chooses:
+
+    0. the rest as the datagram, unauthenticated (what anyone on the host can send);
+    1. the rest as a body, correctly signed with CONTROL_KEY (the parser behind the MAC);
+    2. the rest after one byte (template, mod 4) in a slot of a valid signed command (CONTROL_TEMPLATES);
+    3. the rest after one byte as a signed body, then that byte's bit flipped at a position it picks:
+       a tampered datagram, which must be refused.
+    """
+    data = bytes(data)
+    mode = data[0] % 4 if data else 0
+    rest = data[1:]
+    if mode == 0:
+        return rest
+    if mode == 1:
+        return control_sign(rest)
+    k, rest = (rest[0], rest[1:]) if rest else (0, b"")
+    if mode == 2:
+        head, tail = CONTROL_TEMPLATES[k % 4]
+        return control_sign(head + rest + tail)
+    dg = bytearray(control_sign(rest))
+    dg[(k * 37) % len(dg)] ^= 1 << (k % 8)
+    return bytes(dg)
+
+
+def target_control(data: bytes) -> None:
+    """The control port's datagram path (:func:`check_control_datagram`) on :func:`control_datagram`."""
+    dg = control_datagram(data)
+    outcome = check_control_datagram(dg)
+    if data and data[0] % 4 == 3:
+        assert outcome == "rejected", "a tampered datagram was accepted"
+
+
+# ------------------------------------------------------------------ console: parse_client_message
+CONSOLE_TOKENS = Tokens(viewer="fuzz-viewer-token-0123456789", operator="fuzz-operator-token-0123456789",
+                        engineer="fuzz-engineer-token-0123456789")
+CONSOLE_LEASE = "fuzz-lease-id-0123456789abcdef"
+_REJECT = object()
+
+
+class NonFiniteAccepted(AssertionError):
+    """parse_client_message returned a NaN or an infinity although ``allow_constants`` was False."""
+
+
+def ref_client_message(data, max_bytes: int, allow_constants: bool):
+    """What parse_client_message must return (the object), or _REJECT: text or bytes of at most ``max_bytes``
+    (characters and UTF-8 bytes), UTF-8, JSON (NaN/Infinity only if ``allow_constants``), nested at most
+    MAX_DEPTH deep, an object."""
+    if isinstance(data, str):
+        if len(data) > max_bytes:
+            return _REJECT
+        try:
+            raw = data.encode("utf-8")
+        except UnicodeEncodeError:
+            return _REJECT
+    elif isinstance(data, (bytes, bytearray, memoryview)):
+        raw = bytes(data)
+    else:
+        return _REJECT
+    if len(raw) > max_bytes:
+        return _REJECT
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        return _REJECT
+    if _json_depth(text) > MAX_DEPTH:
+        return _REJECT
+    try:
+        obj = json.loads(text, parse_constant=float if allow_constants else _reject_constant)
+    except ValueError:
+        return _REJECT
+    return obj if isinstance(obj, dict) else _REJECT
+
+
+def _floats(obj):
+    stack = [obj]
+    while stack:
+        o = stack.pop()
+        if isinstance(o, float):
+            yield o
+        elif isinstance(o, dict):
+            stack.extend(o.values())
+        elif isinstance(o, list):
+            stack.extend(o)
+
+
+def check_client_message(data, max_bytes: int = CONSOLE_MAX_BODY, allow_constants: bool = False):
+    """parse_client_message on ``data``: ParameterError exactly when the reference refuses (nothing else
+    escapes); a returned object is a dict equal to the reference's, at most MAX_DEPTH deep, whose
+    ``json.dumps`` round-trips; without ``allow_constants`` it holds only finite numbers (NonFiniteAccepted);
+    the websocket handler's next steps on it (the auth token's role, a lease heartbeat) do not raise."""
+    t0 = time.perf_counter()
+    ref = ref_client_message(data, max_bytes, allow_constants)
+    try:
+        m = parse_client_message(data, max_bytes=max_bytes, allow_constants=allow_constants)
+    except ParameterError as e:
+        assert ref is _REJECT, f"parse_client_message refused a valid message {bytes(str(data), 'utf-8', 'replace')[:200]!r}: {e}"
+        _bounded(t0, "console_ws")
+        return None
+    assert ref is not _REJECT, f"parse_client_message accepted {data!r:.300} (the reference refuses it)"
+    assert type(m) is dict, type(m)
+    s = json.dumps(m)
+    assert s == json.dumps(ref), (m, ref)
+    assert json.dumps(json.loads(s)) == s
+    assert _json_depth(s) <= MAX_DEPTH, _json_depth(s)
+    if not allow_constants and not all(math.isfinite(x) for x in _floats(m)):
+        raise NonFiniteAccepted(f"allow_constants=False returned non-finite numbers: {s[:200]}")
+    tok = m.get("token")
+    role = CONSOLE_TOKENS.role_of(tok)
+    assert role == next((r for r in ("viewer", "operator", "engineer") if tok == getattr(CONSOLE_TOKENS, r)), None)
+    lease = Lease(clock=lambda: 0.0)
+    lease.id, lease.role = CONSOLE_LEASE, "operator"
+    assert lease.heartbeat(m.get("lease")) is (m.get("lease") == CONSOLE_LEASE)
+    _bounded(t0, "console_ws")
+    return m
+
+
+_SIZES = (CONSOLE_MAX_BODY, CONSOLE_MAX_BODY, 256, 16)
+
+
+def console_input(data: bytes) -> tuple:
+    """``(message, max_bytes, allow_constants)`` of a ``console_ws`` input. First byte: bit 0 allow_constants
+    (the REST bodies' setting), bits 1-2 the type (bytes, bytearray, str decoded with 'replace', str with
+    'surrogateescape': lone surrogates), bit 3 the rest inside ``{"type":"auth","token": ...}``, bits 4-5
+    max_bytes (4096, 4096, 256, 16)."""
+    data = bytes(data)
+    mode = data[0] if data else 0
+    rest = data[1:]
+    if mode & 8:
+        rest = b'{"type":"auth","token":' + rest + b"}"
+    kind = (mode >> 1) & 3
+    msg = (rest, bytearray(rest), rest.decode("utf-8", "replace"), rest.decode("utf-8", "surrogateescape"))[kind]
+    return msg, _SIZES[(mode >> 4) & 3], bool(mode & 1)
+
+
+def target_console_ws(data: bytes) -> None:
+    check_client_message(*console_input(data))
+
+
+# ------------------------------------------------------------------ MCAP: the recorder's segment reader
+class BytesPath:
+    """What ``_read_segment`` uses of its path (``read_bytes``, ``str``): the fuzz input, no file."""
+
+    def __init__(self, data: bytes) -> None:
+        self._data = bytes(data)
+        self.name = "fuzz.mcap"
+
+    def read_bytes(self) -> bytes:
+        return self._data
+
+    def __str__(self) -> str:
+        return "<fuzz input>"
+
+
+def read_segment_bytes(data: bytes):
+    """The recorder's segment reader on bytes: ``_read_segment`` (or LogCorruptError)."""
+    return _read_segment(BytesPath(data))
+
+
+_MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+def write_segment(t: "_Take") -> tuple[bytes, list, list[int]]:
+    """A segment as the Recorder writes one (Writer settings, schema JSON, channel metadata, one chunk per
+    flush), from fuzz draws: compression, 1-3 channels (names and fields from the input), 1-3 chunks of
+    0-4 blocks of 0-3 rows of any float64. Returns ``(bytes, blocks written, [(offset after each flush,
+    blocks written until then)])``."""
+    import io
+
+    from mcap.writer import CompressionType, Writer
+
+    comp = (CompressionType.ZSTD, CompressionType.NONE, CompressionType.LZ4)[t.int(0, 2)]
+    buf = io.BytesIO()
+    w = Writer(buf, chunk_size=1 << 40, compression=comp)
+    w.start(profile="", library="helideck-recorder (fuzz)")
+    chans = []
+    for k in range(t.int(1, 3)):
+        name = t.bytes(t.int(0, 6)).decode("utf-8", "replace") or f"ch{k}"
+        fields = tuple(dict.fromkeys(t.bytes(1).decode("latin-1") + str(j) for j in range(t.int(1, 3))))
+        sid = w.register_schema(name=f"helideck.{name}", encoding=MESSAGE_ENCODING, data=_schema_json(name, fields))
+        cid = w.register_channel(topic=name, message_encoding=MESSAGE_ENCODING, schema_id=sid,
+                                 metadata={"fields": ",".join(fields)})
+        chans.append((cid, name, fields))
+    blocks, ends = [], []
+    for _ in range(t.int(1, 3)):
+        for _ in range(t.int(0, 4)):
+            cid, name, fields = chans[t.int(0, len(chans) - 1)]
+            rows = t.int(0, 3)
+            raw = t.bytes(8 * rows * (1 + len(fields))).ljust(8 * rows * (1 + len(fields)), b"\0")
+            arr = np.frombuffer(raw, dtype="<f8").reshape(rows, 1 + len(fields))
+            w.add_message(channel_id=cid, log_time=t.int(0, 2 ** 40), data=arr.tobytes(), publish_time=0)
+            blocks.append((name, fields, arr))
+        w.flush()
+        ends.append((buf.tell(), len(blocks)))
+    w.finish()
+    return buf.getvalue(), blocks, ends
+
+
+def _same_block(a, b) -> bool:
+    return a[0] == b[0] and tuple(a[1]) == tuple(b[1]) and a[2].shape == b[2].shape and a[2].tobytes() == b[2].tobytes()
+
+
+def _is_subsequence(got: list, written: list) -> bool:
+    it = iter(written)
+    return all(any(_same_block(g, w) for w in it) for g in got)
+
+
+def check_segment(data: bytes):
+    """The reader on any bytes: a result or LogCorruptError, nothing else; blocks of float64 rows of
+    ``1 + fields`` columns; decoded bytes within zstd's ratio of the input; bounded time and RSS growth."""
+    t0 = time.perf_counter()
+    rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    try:
+        seg = read_segment_bytes(data)
+    except LogCorruptError as e:
+        seg = e
+    else:
+        assert isinstance(seg.complete, bool) and isinstance(seg.note, str)
+        assert seg.complete or seg.note, "an incomplete segment without a note"
+        total = 0
+        for name, fields, arr in seg.blocks:
+            assert isinstance(name, str) and isinstance(fields, tuple), (name, fields)
+            assert arr.dtype == np.dtype("<f8") and arr.ndim == 2 and arr.shape[1] == 1 + len(fields), arr.shape
+            total += arr.nbytes
+        assert total <= ZSTD_MAX_RATIO * len(data) + (1 << 17), (total, len(data))
+    rss = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - rss0) / 1024
+    assert rss < MCAP_RSS_BOUND_MB, f"one MCAP input of {len(data)} bytes grew the RSS by {rss:.0f} MB"
+    _bounded(t0, "mcap")
+    return seg
+
+
+def target_mcap(data: bytes) -> None:
+    """An input starting with MCAP's first byte (0x89) is read as it is (the corpus: the Recorder's files and
+    their mutations). Otherwise the first byte (mod 3) chooses a segment written from the rest
+    (:func:`write_segment`) and read back: whole (every block written comes back, complete); cut at a byte the
+    input picks (a crash's torn tail: never an error, the blocks of every whole chunk before the cut and
+    nothing else); or one bit flipped (any result holds only blocks that were written, in order)."""
+    data = bytes(data)
+    if not data or data[0] == 0x89:
+        check_segment(data)
+        return
+    mode = data[0] % 3
+    t = _Take(data[1:])
+    cut_at, flip = t.int(0, 2 ** 16), t.int(0, 2 ** 19)
+    seg_bytes, written, ends = write_segment(t)
+    if mode == 0:
+        seg = check_segment(seg_bytes)
+        assert not isinstance(seg, Exception), f"a segment as the Recorder writes it was refused: {seg}"
+        assert seg.complete and len(seg.blocks) == len(written), (seg.note, len(seg.blocks), len(written))
+        assert all(map(_same_block, seg.blocks, written))
+    elif mode == 1:
+        cut = cut_at % (len(seg_bytes) + 1)
+        seg = check_segment(seg_bytes[:cut])
+        assert not isinstance(seg, Exception), f"a torn tail (cut at {cut} of {len(seg_bytes)}) raised {seg!r}"
+        lo = max([n for end, n in ends if end <= cut], default=0)  # chunks (and their indexes) before the cut
+        hi = next((n for end, n in ends if end >= cut), len(written))  # ... and the chunk the cut is in
+        assert lo <= len(seg.blocks) <= hi and all(map(_same_block, seg.blocks, written)), \
+            f"cut at {cut} of {len(seg_bytes)} (chunks end at {ends}): {len(seg.blocks)} blocks read, not a prefix"
+        if cut < len(seg_bytes):
+            assert not seg.complete, f"cut at {cut} of {len(seg_bytes)} reads as complete"
+    else:
+        b = bytearray(seg_bytes)
+        i = flip % (8 * len(b))
+        b[i // 8] ^= 1 << (i % 8)
+        seg = check_segment(bytes(b))
+        if not isinstance(seg, Exception):
+            assert _is_subsequence(seg.blocks, written), f"bit {i} flipped: a block was read that was never written"
+
+
+TARGETS.update({"control": target_control, "console_ws": target_console_ws, "mcap": target_mcap})
+MAX_LEN = {"control": 4096, "console_ws": 4200, "mcap": 4096}  #: -max_len of the issue-15 targets
+
+
 def main(argv: list[str]) -> None:
     import atheris
 
@@ -583,7 +1217,11 @@ def main(argv: list[str]) -> None:
         sys.exit(f"usage: {argv[0]} {{{','.join(TARGETS)}}} [libFuzzer flags]")
     flags = argv[2:]
     if not any(f.startswith("-max_len=") for f in flags):
-        flags.append("-max_len=128")  # frames are 10 and 27 bytes; the stream mode adds up to 64 bytes
+        # frames are 10 and 27 bytes, the stream mode adds up to 64; a control datagram is at most 2084 bytes
+        # (the crash input of finding 2 is 3000), a console message 4096, a test segment about 2 kB
+        flags.append(f"-max_len={MAX_LEN.get(argv[1], 128)}")
+    if argv[1] in MAX_LEN and not any(f.startswith("-timeout=") for f in flags):
+        flags.append("-timeout=10")  # libFuzzer's own per-input bound, behind the targets' INPUT_TIME_BOUND_S
     atheris.Setup([argv[0], *flags], TARGETS[argv[1]])
     atheris.Fuzz()
 

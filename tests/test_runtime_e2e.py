@@ -1,7 +1,9 @@
 """Hardware in the loop on 127.0.0.1 (issue 9 acceptance): ``helideck sim-mru`` + ``helideck sim-drives``
 + ``helideck run`` as separate processes, against the offline ``helideck simulate`` of the same scenario;
-and the runtime killed with ``kill -9``: the drives stop on their own watchdog, and on restart nothing
-moves until an explicit reset and start."""
+and the runtime killed with ``kill -9`` (issue 15): the drives stop on their own watchdog, the restart
+comes up latched (the state file says the last run died) with the cause shown, a second kill while
+latched keeps the latch, no event is lost, and nothing moves until an operator's signed RESET, HOME and
+START."""
 
 from __future__ import annotations
 
@@ -47,7 +49,8 @@ def _scenario(tmp_path: Path) -> Path:
 def _runtime_config(tmp_path, scenario, mru_port, drives_port, control_port, *, commands=("HOME", "START"),
                     duration=0.0, folder="rec", rate_hz=200.0) -> Path:
     cfg = {"runtime": {"rate_hz": rate_hz, "scenario": str(scenario), "commands": list(commands),
-                       "control_port": control_port, "duration_s": duration},
+                       "control_port": control_port, "duration_s": duration,
+                       "control_key_file": str(tmp_path / "control.key")},
            "mru": {"url": f"udp://127.0.0.1:{mru_port}"},
            "drives": {"url": f"modbus://127.0.0.1:{drives_port}", "watchdog_ms": 100, "timeout_ms": 20.0},
            "record": {"folder": str(tmp_path / folder)}}
@@ -66,18 +69,27 @@ def _wait_line(proc, text: str, timeout_s: float) -> None:
     raise AssertionError(f"no '{text}' from {proc.args[:2]}")
 
 
-def _wait_state(port: int, state: str, timeout_s: float) -> dict:
+def _wait_state(port: int, state: str, timeout_s: float, key) -> dict:
     t0 = time.monotonic()
     last = None
     while time.monotonic() - t0 < timeout_s:
         try:
-            last = send_command(port, "STATUS", timeout_s=0.5)
+            last = send_command(port, "STATUS", timeout_s=0.5, key=key)
             if last["state"] == state:
                 return last
         except (OSError, ValueError):
             pass
         time.sleep(0.1)
     raise AssertionError(f"runtime state {last}, expected {state}")
+
+
+def _key(tmp_path) -> Path:
+    """The control key ``helideck run`` created (mode 0600) on its first start."""
+    p = tmp_path / "control.key"
+    t0 = time.monotonic()
+    while not p.exists() and time.monotonic() - t0 < 60:
+        time.sleep(0.1)
+    return p
 
 
 def _top_residual(rec, sc_path, t0_mono):
@@ -138,7 +150,7 @@ def test_loopback_compensates_like_the_offline_simulation(tmp_path, peers):
     # has the slack to hold its period, so the comparison measures the runtime, not the load
     cfg = _runtime_config(tmp_path, sc_path, mru_port, drives_port, control_port, duration=DURATION + 6, rate_hz=100.0)
     rt = peers("run", "--config", str(cfg), "--json")
-    _wait_state(control_port, "READY", 60)
+    _wait_state(control_port, "READY", 60, _key(tmp_path))
     mru = peers("sim-mru", "--port", str(mru_port), "--scenario", str(sc_path), "--duration", str(DURATION), "--json")
     out, err = mru.communicate(timeout=DURATION + 60)
     t0_mono = json.loads(out)["t0_mono"]
@@ -199,10 +211,11 @@ def test_kill_9_drives_stop_on_their_watchdog_and_nothing_restarts_without_reset
     sd = peers("sim-drives", "--port", str(drives_port), "--duration", "120", "--initial", f"{home:.6f}",
                "--v-max", "1.0", "--a-max", "30")
     _wait_line(sd, "listening", 60)
-    cfg = _runtime_config(tmp_path, "default", mru_port, drives_port, control_port)
-    peers("sim-mru", "--port", str(mru_port), "--duration", "60", "--scenario", "default")
+    cfg = _runtime_config(tmp_path, "default", mru_port, drives_port, control_port, rate_hz=100.0)
+    peers("sim-mru", "--port", str(mru_port), "--duration", "90", "--scenario", "default")
     rt = peers("run", "--config", str(cfg))
-    _wait_state(control_port, "COMPENSATING", 60)
+    key = _key(tmp_path)
+    _wait_state(control_port, "COMPENSATING", 60, key)
     time.sleep(2.0)
     os.kill(rt.pid, signal.SIGKILL)
     t_kill = time.monotonic()
@@ -222,31 +235,45 @@ def test_kill_9_drives_stop_on_their_watchdog_and_nothing_restarts_without_reset
     assert "START" in [e["code"] for e in rec.events]
     assert t_kill - rec.channels["legs"]["t"].max() < 1.0
 
-    # restart with the same unattended start: nothing moves
+    # restart with the same unattended start: the last run died (its state file still says running), so
+    # the runtime comes up latched (FAULT, UNCLEAN_EXIT) and nothing moves
     rt2 = peers("run", "--config", str(cfg))
-    _wait_state(control_port, "OFF", 60)
+    up = _wait_state(control_port, "FAULT", 60, key)
+    assert up["latched"] and "UNCLEAN_EXIT" in up["causes"], up
     time.sleep(2.0)
     st2 = [s for _, s in bus.read()]
     assert np.allclose([s.position_m for s in st2], p0, atol=1e-6) and not any(s.enabled for s in st2)
-    assert send_command(control_port, "START")["state"] == "OFF"  # START outside READY: ignored
-    assert send_command(control_port, "HOME")["state"] == "OFF"  # refused: the drives are faulted
+    a = send_command(control_port, "START", key=key)  # latched: refused, and said so
+    assert a["state"] == "FAULT" and a["ok"] is False and "reset first" in a["error"]
+    a = send_command(control_port, "HOME", key=key)
+    assert a["state"] == "FAULT" and a["ok"] is False
+    assert send_command(control_port, "RESET", key=key, role="viewer")["ok"] is False  # a viewer may not reset
     time.sleep(0.5)
     assert np.allclose([s.position_m for s, in [(x,) for _, x in bus.read()]], p0, atol=1e-6)
+    # killed again while latched: the latch and its cause survive this kill too
+    os.kill(rt2.pid, signal.SIGKILL)
+    rt2.wait(5)
+    rt2 = peers("run", "--config", str(cfg))
+    up = _wait_state(control_port, "FAULT", 60, key)
+    assert up["latched"] and up["causes"][0] == "UNCLEAN_EXIT", up  # the drives (faulted on their watchdog) add DRIVE_FAULT
+    assert not any(s.enabled for _, s in bus.read())
     # the operator's reset, home and start
-    send_command(control_port, "RESET")
-    time.sleep(1.0)
-    send_command(control_port, "HOME")
-    _wait_state(control_port, "READY", 20)
-    send_command(control_port, "START")
-    _wait_state(control_port, "COMPENSATING", 10)
+    send_command(control_port, "RESET", key=key)
+    _wait_state(control_port, "OFF", 10, key)
+    send_command(control_port, "HOME", key=key)
+    _wait_state(control_port, "READY", 20, key)
+    send_command(control_port, "START", key=key)
+    _wait_state(control_port, "COMPENSATING", 10, key)
     rt2.send_signal(signal.SIGTERM)
     rt2.wait(20)
     bus.close()
     ev = open_recording(tmp_path / "rec").events
     c = [e["code"] for e in ev]
-    assert "AUTO_START_CANCELLED" in c and "HOME_REFUSED" in c
-    i_reset = next(i for i, e in enumerate(ev) if e["code"] == "COMMAND" and e.get("command") == "RESET")
+    assert c.count("RESTART_LATCHED") == 2 and "HOME_IGNORED" in c and "START_IGNORED" in c
+    i_reset = next(i for i, e in enumerate(ev) if e["code"] == "COMMAND" and e.get("command") == "RESET"
+                   and e.get("role") == "operator")
     i_start = max(i for i, e in enumerate(ev) if e["code"] == "START")
-    assert c.index("AUTO_START_CANCELLED") < i_reset < i_start
+    assert len(c) - 1 - c[::-1].index("RESTART_LATCHED") < i_reset < i_start
+    assert ev[i_reset]["who"] == "test-operator"
     seq = [e["seq"] for e in ev]
     assert seq == list(range(seq[0], seq[0] + len(seq)))  # gap-free across the kill and the restart

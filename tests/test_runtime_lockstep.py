@@ -691,8 +691,10 @@ def test_a_damaged_state_file_is_taken_as_latched(tmp_path):
 
 # ------------------------------------------------------------------------------------------ deadman, key
 def test_the_runtime_holds_when_its_controlling_client_goes_silent(tmp_path):
-    """Finding 11 (the runtime's own deadman): once a client has spoken, deadman_s without an authenticated
-    message while compensating gives an operator HOLD (DEADMAN), which never resumes on its own."""
+    """Finding 11 (the runtime's own deadman): once a client has started compensation over the control
+    port, deadman_s without an authenticated message (its STATUS polls count) while compensating gives an
+    operator HOLD (DEADMAN), which never resumes on its own. Polls alone (a viewer) never arm it, nor does
+    an unattended start."""
     port = free_port()
     cfg = config(tmp_path, runtime={"control_port": port, "commands": ["HOME"], "deadman_s": 1.0})
     rig = LockstepRig(tmp_path, cfg=cfg, duration_s=9.0)
@@ -725,3 +727,12 @@ def test_a_key_file_readable_by_others_is_refused(tmp_path):
         load_key(tmp_path / "bad")
     with pytest.raises(FileExistsError):
         create_key(k)
+
+
+def test_polls_and_an_unattended_start_never_arm_the_deadman(tmp_path):
+    port = free_port()
+    cfg = config(tmp_path, runtime={"control_port": port, "deadman_s": 0.5})
+    rig = LockstepRig(tmp_path, cfg=cfg, duration_s=5.0)
+    rig.each_tick.append(lambda r: r.send("STATUS", role="viewer") if r.clock.now() - r.rt._t0 < 2.0 else None)
+    s = rig.run()
+    assert s["state"] == "COMPENSATING" and "DEADMAN" not in codes(rig.recording())

@@ -260,14 +260,18 @@ class ClientSession:
 # ---------------------------------------------------------------------------------------- key files
 def create_key(path: str | Path) -> Path:
     """A new key file (32 random bytes, hex) with mode 0600; refuses to overwrite one."""
+    import tempfile
+
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    fd = os.open(p, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", dir=p.parent)  # mode 0600
     try:
         os.write(fd, (secrets.token_hex(32) + "\n").encode())
         os.fsync(fd)
-    finally:
         os.close(fd)
+        os.link(tmp, p)  # appears whole, or not at all; never over an existing key (FileExistsError)
+    finally:
+        os.unlink(tmp)
     return p
 
 

@@ -77,8 +77,9 @@ class RuntimeSection(_Strict):
                               "helideck.io.control_msg); 0 = none")
     control_key_file: str = Field("out/control.key", min_length=1, description="the control port's key (hex, mode 0600); "
                                   "created when missing")
-    deadman_s: float = Field(2.0, ge=0.0, le=60.0, description="once an authenticated client has spoken: no authenticated "
-                             "message for this long while compensating or on a set-point gives HOLD (its console died); 0 = off")
+    deadman_s: float = Field(2.0, ge=0.0, le=60.0, description="once a client has sent START, SETPOINT or HOME over the "
+                             "control port: no authenticated message (any, a STATUS poll included) for this long while "
+                             "compensating or on a set-point gives HOLD (its console died); 0 = off")
     state_file: str | None = Field(None, min_length=1, description="the persisted latch (fsynced JSON); default "
                                    "<record.folder>/.runtime-state.json")
     max_overruns: int = Field(5, ge=1, le=1000, description="loop watchdog: this many consecutive overruns while the "
@@ -832,9 +833,9 @@ class Runtime:
         prev = self.state_file.load()
         if prev is not None and (prev.get("latched") or prev.get("running")):
             causes = [str(c) for c in (prev.get("causes") or [])][:16]
-            if prev.get("running"):
+            if prev.get("running") and "UNCLEAN_EXIT" not in causes:
                 causes.append("UNCLEAN_EXIT")
-            causes = causes or ["RESTART_LATCHED"]
+            causes = list(dict.fromkeys(causes)) or ["RESTART_LATCHED"]
             for e in sup.restore_latch(self.clock(), causes, "restarted latched (" + ", ".join(causes) + "): RESET, HOME "
                                        "and START by an operator"):
                 rec.event(e.code, e.text, t_mono=e.t, state_from=e.state_from, state_to=e.state_to, severity=e.severity,
@@ -876,7 +877,8 @@ class Runtime:
         mru_now = (0.0, 0.0, 0.0)
         pub_next = 0.0
         over_streak = 0
-        last_auth: float | None = None
+        last_auth = -math.inf
+        deadman_armed = False  # by a START, SETPOINT or HOME over the control port (not an unattended start)
         reject_n, reject_event = 0, -math.inf
         moving_cmds = {State.COMPENSATING, State.SETPOINT}
         refusals = {"START": ("START_IGNORED", "START_REFUSED"), "HOME": ("HOME_IGNORED", "HOME_REFUSED"),
@@ -999,6 +1001,8 @@ class Runtime:
                             continue
                         last_auth = now
                         c = msg.cmd
+                        if c in ("START", "SETPOINT", "HOME"):  # a remote client takes charge: the deadman arms
+                            deadman_armed = True
                         from helideck.io.control_msg import role_allows
 
                         if not role_allows(msg.role, c):
@@ -1020,13 +1024,13 @@ class Runtime:
                             who_of.setdefault(c, (msg.who, msg.role))
                         answers.append((addr, msg, ans))
                 # the runtime's own deadman: its controlling client (the console) has gone silent
-                if (cfg.runtime.deadman_s > 0 and last_auth is not None and state in moving_cmds
+                if (cfg.runtime.deadman_s > 0 and deadman_armed and state in moving_cmds
                         and now - last_auth > cfg.runtime.deadman_s and "HOLD" not in cmds):
                     rec.event("DEADMAN", f"no authenticated control message for {now - last_auth:.3g} s "
                               f"(> {cfg.runtime.deadman_s:g} s): hold", t_mono=now, severity="warning")
                     cmds.append("HOLD")
                     who_of["HOLD"] = ("deadman", None)
-                    last_auth = None  # armed again by the next message
+                    deadman_armed = False  # armed again by the next START, SETPOINT or HOME
                 if auto and k == 0 and (any(fault) or not all(comm_ok)):
                     # drives faulted (or silent) at start-up, e.g. on their own watchdog after this runtime
                     # died: an unattended start must not move anything; the operator resets and starts
