@@ -143,6 +143,28 @@ def test_cli_refuses_a_config_without_watchdog_in_one_line(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
+def test_cli_refuses_a_key_file_others_can_read_in_one_line(tmp_path):
+    """The control port's key must be readable by the runtime's user alone: refused before anything opens
+    (no recording folder, no socket), one line, exit 2."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    key = tmp_path / "k"
+    key.write_text("ab" * 32 + "\n")
+    os.chmod(key, 0o644)
+    p = tmp_path / "rt.toml"
+    p.write_text(f'[runtime]\nscenario = "default"\ncontrol_port = 5799\ncontrol_key_file = "{key}"\n'
+                 f'[record]\nfolder = "{tmp_path / "rec"}"\n')
+    exe = Path(sys.executable).with_name("helideck")
+    r = subprocess.run([str(exe), "run", "--config", str(p)], capture_output=True, text=True, timeout=120)
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert r.returncode == 2 and len(lines) == 1, r.stderr
+    assert "runtime.control_key_file" in lines[0] and "readable by its owner alone" in lines[0] and "0644" in lines[0]
+    assert not (tmp_path / "rec").exists()
+
+
 def test_the_shipped_example_config_is_valid():
     from pathlib import Path
 
