@@ -1,21 +1,31 @@
-"""Fuzz targets for the MRU wire parsers (TSS1, EM3000) and the Modbus input-register decoding, with
-independent reference decoders and the invariant checks shared with ``tests/test_fuzz_parsers.py``.
+"""Fuzz targets for the MRU wire parsers (TSS1, EM3000), the Modbus input-register decoding (issue 9), the
+runtime's control port, the console's websocket/REST parser and the recorder's MCAP reader (issue 15), with
+independent reference oracles and the invariant checks shared with ``tests/test_fuzz_parsers.py``.
 
 Run one atheris (libFuzzer) campaign, one target per parser::
 
-    python tests/fuzz_targets.py tss1   -runs=100000 -seed=1
-    python tests/fuzz_targets.py em3000 -runs=100000 -seed=1
-    python tests/fuzz_targets.py modbus -runs=100000 -seed=1
+    python tests/fuzz_targets.py tss1       -runs=100000 -seed=1
+    python tests/fuzz_targets.py em3000     -runs=100000 -seed=1
+    python tests/fuzz_targets.py modbus     -runs=100000 -seed=1
+    python tests/fuzz_targets.py control    tests/fuzz_corpus/control -runs=1000000
+    python tests/fuzz_targets.py console_ws tests/fuzz_corpus/console_ws -max_total_time=600
+    python tests/fuzz_targets.py mcap       tests/fuzz_corpus/mcap -max_total_time=600
 
-Any libFuzzer flag may follow the target (``-max_total_time=3600``, a corpus folder, ``-jobs=4``...).
-An invariant violated, or an exception other than the parser's own (``FrameError`` for the MRU codecs,
-``ParameterError`` for the register decoder), escapes the target and libFuzzer reports a crash with the
+(``make fuzz`` runs all six on their corpora: tools/fuzz_all.py.) Any libFuzzer flag may follow the target
+(``-max_total_time=3600``, corpus folders, ``-jobs=4``, ``-merge=1``...). An invariant violated, or an
+exception other than the parser's own (``FrameError`` for the MRU codecs, ``ParameterError`` for the
+register decoder, ``AuthError``/``ParameterError`` for the control layer, ``ParameterError`` for the console
+parser, ``LogCorruptError`` for the MCAP reader), escapes the target and libFuzzer reports a crash with the
 input that caused it. See ``docs/fuzzing.md``.
 
 The references are written from the format descriptions (REFERENCES.md section 3: NovAtel OEM7 TSS1,
 Kongsberg EM3000 interface help; the register map in ``helideck.io.drives``'s docstring), not from the
 codecs: a regular expression for TSS1, ``struct`` plus range checks for EM3000, a leftmost scan of the
-header positions for an EM3000 stream, ``struct`` ``>i`` for the int32 register pairs.
+header positions for an EM3000 stream, ``struct`` ``>i`` for the int32 register pairs. The issue-15
+references follow the documented contracts: the wire format and command schema of ``control_msg``'s
+docstring (HMAC recomputed with ``hmac``, the schema's rules as plain Python), ``parse_client_message``'s
+docstring (sizes, UTF-8, constants, a bracket scan for the depth), and the recorder's reading promises (a
+segment written as the Recorder writes one reads back whole; cut anywhere, never an error).
 """
 
 from __future__ import annotations
@@ -40,11 +50,12 @@ if __name__ == "__main__":  # instrument the module under test before anything i
     import atheris
 
     _UNDER_TEST = UNDER_TEST.get(sys.argv[1] if len(sys.argv) > 1 else "", ())
-    # atheris instruments whole top-level packages (``helideck``, ``mcap``) that are imported inside the
-    # block: the project modules the code under test imports are imported first, uninstrumented
-    for _m in ("numpy", "helideck.errors", "helideck.io.atomic", "helideck.io.eventlog", "helideck.io.control_msg"):
-        if _m not in _UNDER_TEST:
-            importlib.import_module(_m)
+    # atheris instruments whole top-level packages (``helideck``, ``mcap``) imported inside the block: the
+    # project modules the code under test imports are imported first, uninstrumented
+    _DEPS = {"console_ws": ("helideck.io.control_msg",),
+             "mcap": ("numpy", "helideck.io.atomic", "helideck.io.eventlog")}
+    for _m in ("helideck.errors", *_DEPS.get(sys.argv[1] if len(sys.argv) > 1 else "", ())):
+        importlib.import_module(_m)
     with atheris.instrument_imports(include=list(_UNDER_TEST)):
         for _m in _UNDER_TEST:
             importlib.import_module(_m)
@@ -596,6 +607,7 @@ TARGETS = {"tss1": target_tss1, "em3000": target_em3000, "modbus": target_modbus
 # references written from their documented contracts (control_msg's and parse_client_message's docstrings, the
 # recorder's reading section), not from the code. ``_Take`` replaces atheris's FuzzedDataProvider in these
 # targets, so the CI regression run of the corpus (tests/test_fuzz_parsers.py) needs no atheris.
+import base64  # noqa: E402
 import hashlib  # noqa: E402
 import hmac  # noqa: E402
 import json  # noqa: E402
@@ -612,9 +624,10 @@ from helideck.io.recorder import MESSAGE_ENCODING, LogCorruptError, _read_segmen
 #: replay guard: a corpus file means the same thing on every run.
 CONTROL_KEY = bytes(range(0xA0, 0xC0))
 FUZZ_NOW = 1_700_000_000.0
-#: Wall-clock bound on one input of any of these targets, uninstrumented or under atheris (measured: well under
-#: 10 ms; the bound only catches pathological inputs, e.g. a quadratic parse).
-INPUT_TIME_BOUND_S = 1.0
+#: Wall-clock bound on one input of any of these targets, uninstrumented or under atheris (measured: under 10 ms
+#: for the largest inputs; the bound only catches pathological ones, e.g. a quadratic parse, even on a loaded
+#: CI machine; libFuzzer's -timeout=10 stands behind it).
+INPUT_TIME_BOUND_S = 2.0
 #: ru_maxrss growth allowed while one MCAP input is read (the reader's memory is bounded by the file size for its
 #: records and by zstd's maximum ratio, 2^15 : 1, for a chunk's content; see docs/fuzzing.md).
 MCAP_RSS_BOUND_MB = 512
@@ -1033,7 +1046,7 @@ def check_client_message(data, max_bytes: int = CONSOLE_MAX_BODY, allow_constant
     try:
         m = parse_client_message(data, max_bytes=max_bytes, allow_constants=allow_constants)
     except ParameterError as e:
-        assert ref is _REJECT, f"parse_client_message refused a valid message {bytes(str(data), 'utf-8', 'replace')[:200]!r}: {e}"
+        assert ref is _REJECT, f"parse_client_message refused a valid message {data!r:.300}: {e}"
         _bounded(t0, "console_ws")
         return None
     assert ref is not _REJECT, f"parse_client_message accepted {data!r:.300} (the reference refuses it)"
@@ -1144,9 +1157,19 @@ def _is_subsequence(got: list, written: list) -> bool:
     return all(any(_same_block(g, w) for w in it) for g in got)
 
 
+class ForgedBlock(AssertionError):
+    """The reader returned a block that was never written (from a damaged segment)."""
+
+
+class BadFieldNames(AssertionError):
+    """The reader returned a block whose field names the Recorder could never have written (not unique
+    non-empty strings, or ``t``/``session``): open_recording then fails or mislabels columns."""
+
+
 def check_segment(data: bytes):
     """The reader on any bytes: a result or LogCorruptError, nothing else; blocks of float64 rows of
-    ``1 + fields`` columns; decoded bytes within zstd's ratio of the input; bounded time and RSS growth."""
+    ``1 + fields`` columns, the fields valid names (BadFieldNames); decoded bytes within zstd's ratio of the
+    input; bounded time and RSS growth."""
     t0 = time.perf_counter()
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     try:
@@ -1161,6 +1184,9 @@ def check_segment(data: bytes):
             assert isinstance(name, str) and isinstance(fields, tuple), (name, fields)
             assert arr.dtype == np.dtype("<f8") and arr.ndim == 2 and arr.shape[1] == 1 + len(fields), arr.shape
             total += arr.nbytes
+            if not (all(type(f) is str and f and f not in ("t", "session") for f in fields)
+                    and len(set(fields)) == len(fields)):
+                raise BadFieldNames(f"channel {name!r:.60}: fields {fields!r:.120}")
         assert total <= ZSTD_MAX_RATIO * len(data) + (1 << 17), (total, len(data))
     rss = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - rss0) / 1024
     assert rss < MCAP_RSS_BOUND_MB, f"one MCAP input of {len(data)} bytes grew the RSS by {rss:.0f} MB"
@@ -1168,46 +1194,238 @@ def check_segment(data: bytes):
     return seg
 
 
-def target_mcap(data: bytes) -> None:
-    """An input starting with MCAP's first byte (0x89) is read as it is (the corpus: the Recorder's files and
-    their mutations). Otherwise the first byte (mod 3) chooses a segment written from the rest
-    (:func:`write_segment`) and read back: whole (every block written comes back, complete); cut at a byte the
-    input picks (a crash's torn tail: never an error, the blocks of every whole chunk before the cut and
-    nothing else); or one bit flipped (any result holds only blocks that were written, in order)."""
+def mcap_case(data: bytes) -> tuple:
+    """``(mode, file bytes, blocks written, chunk ends, at)`` of an ``mcap`` input: an input starting with
+    MCAP's first byte (0x89) is the file as it is (mode "raw": the Recorder's files and their mutations);
+    otherwise the first byte (mod 3) chooses a segment written from the rest (:func:`write_segment`), "whole",
+    "cut" at a byte the input picks (a crash's torn tail; ``at``: the cut and the whole length), or with one
+    bit "flipped" (``at``: that bit)."""
     data = bytes(data)
     if not data or data[0] == 0x89:
-        check_segment(data)
-        return
-    mode = data[0] % 3
+        return "raw", data, None, None, None
+    mode = ("whole", "cut", "flipped")[data[0] % 3]
     t = _Take(data[1:])
     cut_at, flip = t.int(0, 2 ** 16), t.int(0, 2 ** 19)
     seg_bytes, written, ends = write_segment(t)
-    if mode == 0:
-        seg = check_segment(seg_bytes)
+    if mode == "whole":
+        return mode, seg_bytes, written, ends, None
+    if mode == "cut":
+        cut = cut_at % (len(seg_bytes) + 1)
+        return mode, seg_bytes[:cut], written, ends, (cut, len(seg_bytes))
+    b = bytearray(seg_bytes)
+    i = flip % (8 * len(b))
+    b[i // 8] ^= 1 << (i % 8)
+    return mode, bytes(b), written, ends, i
+
+
+def target_mcap(data: bytes) -> None:
+    """:func:`check_segment` on :func:`mcap_case`'s file; a written segment read back whole gives every block
+    written, complete; cut, it never raises (a torn tail is not an error) and gives the blocks of every whole
+    chunk before the cut and nothing else, incomplete; with a bit flipped, any result holds only blocks that
+    were written, in order."""
+    mode, file, written, ends, at = mcap_case(data)
+    seg = check_segment(file)
+    if mode == "whole":
         assert not isinstance(seg, Exception), f"a segment as the Recorder writes it was refused: {seg}"
         assert seg.complete and len(seg.blocks) == len(written), (seg.note, len(seg.blocks), len(written))
         assert all(map(_same_block, seg.blocks, written))
-    elif mode == 1:
-        cut = cut_at % (len(seg_bytes) + 1)
-        seg = check_segment(seg_bytes[:cut])
-        assert not isinstance(seg, Exception), f"a torn tail (cut at {cut} of {len(seg_bytes)}) raised {seg!r}"
+    elif mode == "cut":
+        cut, whole = at
+        assert not isinstance(seg, Exception), f"a torn tail (cut at {cut} of {whole}) raised {seg!r}"
         lo = max([n for end, n in ends if end <= cut], default=0)  # chunks (and their indexes) before the cut
         hi = next((n for end, n in ends if end >= cut), len(written))  # ... and the chunk the cut is in
         assert lo <= len(seg.blocks) <= hi and all(map(_same_block, seg.blocks, written)), \
-            f"cut at {cut} of {len(seg_bytes)} (chunks end at {ends}): {len(seg.blocks)} blocks read, not a prefix"
-        if cut < len(seg_bytes):
-            assert not seg.complete, f"cut at {cut} of {len(seg_bytes)} reads as complete"
-    else:
-        b = bytearray(seg_bytes)
-        i = flip % (8 * len(b))
-        b[i // 8] ^= 1 << (i % 8)
-        seg = check_segment(bytes(b))
-        if not isinstance(seg, Exception):
-            assert _is_subsequence(seg.blocks, written), f"bit {i} flipped: a block was read that was never written"
+            f"cut at {cut} of {whole} (chunks end at {ends}): {len(seg.blocks)} blocks read, not a prefix"
+        if cut < whole - len(_MCAP_MAGIC):  # (a footer without the closing magic is whole)
+            assert not seg.complete, f"cut at {cut} of {whole} reads as complete"
+    elif mode == "flipped" and not isinstance(seg, Exception) and not _is_subsequence(seg.blocks, written):
+        raise ForgedBlock(f"bit {at} flipped: a block was read that was never written ({seg.note or 'complete'})")
 
 
 TARGETS.update({"control": target_control, "console_ws": target_console_ws, "mcap": target_mcap})
-MAX_LEN = {"control": 4096, "console_ws": 4200, "mcap": 4096}  #: -max_len of the issue-15 targets
+MAX_LEN = {"control": 4096, "console_ws": 4200, "mcap": 8192}  #: -max_len of the issue-15 targets
+
+
+# ------------------------------------------------------------------ open findings and the seed corpus
+#: Findings of these targets in code outside the harness, still open (docs/fuzzing.md, "Findings"): name ->
+#: (target, corpus file holding a minimal reproducer, what it raises, the test that recognises it).
+#: tests/test_fuzz_parsers.py runs each reproducer in an xfail(strict=True) test, so a fix shows up as an
+#: unexpected pass (then remove the entry and rename the file ``crash-...``). With
+#: ``HELIDECK_FUZZ_TOLERATE_OPEN=1`` (tools/fuzz_all.py sets it; ``--strict`` does not) a campaign goes on
+#: past an input that matches one, reporting each finding once, so it can find the others.
+OPEN_FINDINGS = {
+    "mcap-utf8-string": ("mcap", "open-mcap-invalid-utf8-string", UnicodeDecodeError,
+                         lambda e: isinstance(e, UnicodeDecodeError)),
+    "mcap-deep-schema-json": ("mcap", "open-mcap-deep-schema-json", RecursionError,
+                              lambda e: isinstance(e, RecursionError)),
+    "mcap-schema-int-digits": ("mcap", "open-mcap-schema-int-digits", ValueError,
+                               lambda e: type(e) is ValueError and "integer string conversion" in str(e)),
+    "mcap-unchunked-message": ("mcap", "open-mcap-unchunked-message", ForgedBlock,
+                               lambda e: isinstance(e, ForgedBlock)),
+    "mcap-schema-field-names": ("mcap", "open-mcap-schema-field-not-a-name", BadFieldNames,
+                                lambda e: isinstance(e, BadFieldNames)),
+    "console-nonfinite-number": ("console_ws", "open-console-1e400-is-infinity", NonFiniteAccepted,
+                                 lambda e: isinstance(e, NonFiniteAccepted)),
+}
+
+
+def _tolerant(name: str, fn):
+    """``fn`` with the open findings of target ``name`` reported once each instead of raised."""
+    mine = [(k, pred) for k, (t, _, _, pred) in OPEN_FINDINGS.items() if t == name]
+    seen: set[str] = set()
+
+    def run(data: bytes) -> None:
+        try:
+            fn(data)
+        except Exception as e:  # noqa: BLE001 - anything not matched is re-raised: libFuzzer reports it
+            k = next((k for k, pred in mine if pred(e)), None)
+            if k is None:
+                raise
+            if k not in seen:
+                seen.add(k)
+                print(f"OPEN FINDING {k} (tolerated): {type(e).__name__}: {str(e)[:160]}", file=sys.stderr, flush=True)
+
+    return run
+
+
+def _recorder_segment() -> bytes:
+    """A tiny segment written by the project's Recorder: a channel of five rows and the recorder's own."""
+    import tempfile
+    from pathlib import Path
+
+    from helideck.io.recorder import Recorder
+
+    with tempfile.TemporaryDirectory() as d:
+        with Recorder(Path(d) / "rec", clock=lambda: 1.0, stats_s=1000.0) as r:
+            r.add_channel("mru", ["roll", "pitch", "heave"])
+            for i in range(5):
+                r.record("mru", 1.0 + 0.01 * i, [0.01 * i, -0.02 * i, 0.5])
+        (seg,) = sorted((Path(d) / "rec" / "telemetry").iterdir())
+        return seg.read_bytes()
+
+
+def _segment_with_schema(schema: bytes, header_library: bytes = b"fuzz") -> bytes:
+    """A segment as the Recorder lays one out, by hand: a header whose library string is ``header_library``
+    (any bytes), one uncompressed chunk (with its CRC) holding a schema with ``schema`` as its data, a channel
+    and a message of two float64, then a footer."""
+    import zlib
+
+    from mcap.data_stream import RecordBuilder
+    from mcap.records import Channel, Chunk, Footer, Message, Schema
+
+    inner = RecordBuilder()
+    Schema(id=1, name="s", encoding=MESSAGE_ENCODING, data=schema).write(inner)
+    Channel(id=1, topic="x", message_encoding=MESSAGE_ENCODING, schema_id=1, metadata={}).write(inner)
+    Message(channel_id=1, sequence=0, log_time=0, publish_time=0, data=b"\0" * 16).write(inner)
+    records = inner.end()
+    rb = RecordBuilder()
+    Chunk(compression="", data=records, message_start_time=0, message_end_time=0,
+          uncompressed_crc=zlib.crc32(records), uncompressed_size=len(records)).write(rb)
+    Footer(summary_start=0, summary_offset_start=0, summary_crc=0).write(rb)
+    fields = struct.pack("<I", 0) + struct.pack("<I", len(header_library)) + header_library  # profile, library
+    header = struct.pack("<BQ", 0x01, len(fields)) + fields
+    return _MCAP_MAGIC + header + rb.end() + _MCAP_MAGIC
+
+
+#: libFuzzer's input (mcap, mode "flipped", shrunk): a segment of uncompressed chunks in which one bit turns the
+#: second chunk's opcode 0x07 (Chunk) into 0x05 (Message); the reader takes the chunk's bytes as a message
+#: outside any chunk, so outside any CRC, and returns them as telemetry, "complete".
+_FORGED_B64 = (
+    "AgEXGGVlZWVlZWVlZWVlZWVlZSwiIiIiIiIxMTExMTExMTIxMTEAAAAAAAAxMTExMTExMTExMTExMTExMTExMTExLjExMTExMTEx"
+    "MTExMTExMTExMTExMTExMTExMTExMTExMTExMTExMTExMTExMTExAQIAAAMABwoNEBMWGRwfIra2tra2trb//ysumTE0Nzo9QENG"
+    "SUxPUlVYWwIAAAMABwooMTExMTExMTExMTExMTExMTEuMTExMTExMTExMTEx5+fn5+fn5+fn5+fn5+fn5+fn5+fn5+fn5+fn5+fn"
+    "Mf8rLpkxNDc6PUBDRklMT1JVWP//Ww==")
+
+
+def seed_corpus() -> dict[str, dict[str, bytes]]:
+    """The named files of tests/fuzz_corpus/<target>/: valid seeds (``seed-*``), the security review's
+    crashing inputs (``crash-*``: fixed, must stay harmless) and the open findings' reproducers (``open-*``)."""
+    def body(obj) -> bytes:
+        return json.dumps(obj, separators=(",", ":")).encode()
+
+    status = body({"cmd": "STATUS", "telemetry": True, "since": 0, **FUZZ_AUTH})
+    setpoint = body({"cmd": "SETPOINT", "alpha_rad": 0.02, "beta_rad": -0.01, "z_m": 0.1, "duration_s": 3.0,
+                     **FUZZ_AUTH})
+    stop = body({"cmd": "STOP", **{**FUZZ_AUTH, "role": "viewer"}})
+    huge = body({"cmd": "SETPOINT", "alpha_rad": 0, "beta_rad": 0.0, "z_m": 0.0, "duration_s": 2.0, **FUZZ_AUTH})
+    huge = huge.replace(b'"alpha_rad":0,', b'"alpha_rad":' + b"9" * 400 + b",")
+    t = CONSOLE_TOKENS
+    ws = {"seed-ws-auth-viewer": b"\x04" + body({"type": "auth", "token": t.viewer}),
+          "seed-ws-auth-engineer-bytes": b"\x00" + body({"type": "auth", "token": t.engineer}),
+          "seed-ws-heartbeat": b"\x04" + body({"type": "heartbeat", "lease": CONSOLE_LEASE}),
+          "seed-ws-auth-token-slot": b"\x0c" + json.dumps(t.operator).encode(),
+          "seed-rest-setpoint-nan": b"\x01" + b'{"lease":"' + CONSOLE_LEASE.encode()
+          + b'","alpha_rad":0.01,"beta_rad":NaN,"z_m":0,"duration_s":2}',
+          "seed-rest-lease-client": b"\x00" + body({"client": "abcDEF123_-x"}),
+          # finding 11: deep JSON on the console websocket (RecursionError in json before the fix), 4084 bytes
+          "crash-finding11-deep-ws-json": b"\x04" + b'{"type":"auth","token":' + b"[" * 2030 + b"]" * 2030 + b"}",
+          "open-console-1e400-is-infinity": b"\x04" + b'{"type":"heartbeat","lease":1e400}'}
+    seg = _recorder_segment()
+    mcap = {"seed-recorder-segment": seg,
+            "seed-recorder-segment-torn": seg[:len(seg) // 2],
+            "seed-written-zstd-whole": b"\x00\x00" + bytes(range(64)),
+            "seed-written-lz4-cut": b"\x01" + b"\x02\x00\x00\x03\x00" + bytes(range(7, 200, 3)),
+            "seed-written-flip": b"\x02\x01\x10\x00\x00" + bytes(range(1, 120)),
+            "open-mcap-invalid-utf8-string": _segment_with_schema(b'{"fields":["a"]}', header_library=b"\xc3("),
+            "open-mcap-deep-schema-json": _segment_with_schema(b"[" * 1500),
+            "open-mcap-schema-int-digits": _segment_with_schema(b'{"fields":' + b"1" * 4400 + b"}"),
+            "open-mcap-schema-field-not-a-name": _segment_with_schema(b'{"fields":[{}]}'),
+            "open-mcap-unchunked-message": base64.b64decode(_FORGED_B64)}
+    return {
+        "tss1": {"seed-novatel-frame": b"\x00" + _NOVATEL, "seed-built-frame": b"\x01" + bytes(range(27)),
+                 "seed-stream": b"\x03" + bytes(range(40))},
+        "em3000": {"seed-frame": b"\x00" + _EM_BASE, "seed-built-frame": b"\x01" + bytes(range(1, 20)),
+                   "seed-stream": b"\x03" + bytes(range(30))},
+        "modbus": {"seed-full-blocks": bytes([7]) + bytes(range(0, 250, 3)), "seed-errors": bytes([0, 1, 0, 1] * 4)},
+        "control": {
+            "seed-status-signed": b"\x01" + status,
+            "seed-setpoint-signed": b"\x01" + setpoint,
+            "seed-stop-viewer-signed": b"\x01" + stop,
+            "seed-status-datagram-raw": b"\x00" + control_sign(status),  # mode 0: an authentic datagram as it is
+            "seed-template-setpoint-alpha": b"\x02\x00" + b"0.05",
+            "seed-template-status-since": b"\x02\x01" + b"12",
+            "seed-template-cmd": b"\x02\x02" + b'"hold"',
+            "seed-tampered-status": b"\x03\x05" + status,
+            # finding 2: one 3000-byte datagram of '[' (RecursionError before the fix): unauthenticated, as sent
+            "crash-finding2-deep-brackets": b"\x00" + b"[" * 3000,
+            # ... and behind the MAC (the parser reached): the longest body, 2048 '['
+            "crash-finding2-deep-brackets-signed": b"\x01" + b"[" * 2048,
+            # finding 3: a signed SETPOINT whose alpha_rad is an integer of 400 digits (OverflowError)
+            "crash-finding3-huge-integer-setpoint": b"\x01" + huge,
+        },
+        "console_ws": ws,
+        "mcap": mcap,
+    }
+
+
+#: The security review's crashing inputs (issue 15): corpus files that must exist and stay harmless.
+CRASH_FILES = {"control": ("crash-finding2-deep-brackets", "crash-finding2-deep-brackets-signed",
+                           "crash-finding3-huge-integer-setpoint"),
+               "console_ws": ("crash-finding11-deep-ws-json",)}
+
+
+def _launcher(target: str) -> str:
+    """An executable that runs this file for ``target`` with the same interpreter. libFuzzer runs its
+    program name again for -merge=1, -minimize_crash=1, -fork and -jobs, with only libFuzzer's flags: it is
+    given this instead of the script (which is not executable and needs the target name first)."""
+    import shlex
+    import tempfile
+
+    path = os.path.join(tempfile.gettempdir(), f"helideck-fuzz-{os.getuid()}-{target}.sh")
+    text = (f"#!/bin/sh\nexec {shlex.quote(sys.executable)} {shlex.quote(os.path.abspath(__file__))} "
+            f"{shlex.quote(target)} \"$@\"\n")
+    try:
+        with open(path) as f:
+            if f.read() == text and os.access(path, os.X_OK):
+                return path
+    except OSError:
+        pass
+    tmp = f"{path}.{os.getpid()}"
+    with open(tmp, "w") as f:
+        f.write(text)
+    os.chmod(tmp, 0o700)
+    os.replace(tmp, path)
+    return path
 
 
 def main(argv: list[str]) -> None:
@@ -1222,7 +1440,10 @@ def main(argv: list[str]) -> None:
         flags.append(f"-max_len={MAX_LEN.get(argv[1], 128)}")
     if argv[1] in MAX_LEN and not any(f.startswith("-timeout=") for f in flags):
         flags.append("-timeout=10")  # libFuzzer's own per-input bound, behind the targets' INPUT_TIME_BOUND_S
-    atheris.Setup([argv[0], *flags], TARGETS[argv[1]])
+    fn = TARGETS[argv[1]]
+    if os.environ.get("HELIDECK_FUZZ_TOLERATE_OPEN") == "1":
+        fn = _tolerant(argv[1], fn)
+    atheris.Setup([_launcher(argv[1]), *flags], fn)
     atheris.Fuzz()
 
 

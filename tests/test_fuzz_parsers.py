@@ -11,12 +11,18 @@ from the format descriptions, REFERENCES.md section 3, not from the codecs):
 * atheris (libFuzzer, coverage guided), one campaign of 1e5 runs per parser, in subprocesses;
 * hypothesis with structured strategies (near-valid TSS1 lines from a regular expression, binary).
 
-See docs/fuzzing.md for the invariants and for longer campaigns.
+Issue 15 adds three atheris targets (the runtime's control port, the console's websocket/REST parser, the
+recorder's MCAP reader) and a regression corpus, ``tests/fuzz_corpus/<target>/``: every file of it goes
+through its target once in CI, the security review's crashing inputs also through a real ``_ControlPort``
+on loopback, and each open finding's reproducer in an xfail(strict=True) test.
+
+See docs/fuzzing.md for the invariants and for longer campaigns (``make fuzz``).
 """
 
 from __future__ import annotations
 
 import importlib.util
+import json
 import math
 import socket
 import subprocess
@@ -452,7 +458,7 @@ def test_atheris_campaigns_1e5_runs(tmp_path):
     procs = {t: subprocess.Popen([sys.executable, "tests/fuzz_targets.py", t, "-runs=100000", "-seed=1",
                                   "-rss_limit_mb=8192", f"-artifact_prefix={tmp_path}/{t}-"], cwd=root, stdout=subprocess.PIPE,
                                  stderr=subprocess.STDOUT, text=True)
-             for t in ft.TARGETS}
+             for t in ("tss1", "em3000", "modbus")}  # the issue-15 targets: test_atheris_issue15_campaigns
     try:
         outs = {t: p.communicate(timeout=240)[0] for t, p in procs.items()}
     finally:
@@ -556,3 +562,302 @@ def test_checks_catch_planted_bugs(monkeypatch):
     with pytest.raises(AssertionError):
         ft.check_stream("em3000", b"\x01\x02" + encode_em3000(0.1, 0.2, 0.3, 0.4))
     assert from_regs(0xFFFF, 0xFFFF) == -1
+
+
+# ================================================================== issue 15: control port, console, MCAP reader
+CORPUS = Path(__file__).with_name("fuzz_corpus")
+_NEEDS_ATHERIS = ("tss1", "em3000", "modbus")  # their targets draw with atheris.FuzzedDataProvider
+_OPEN_FILES = {(target, name) for target, name, _, _ in ft.OPEN_FINDINGS.values()}
+
+
+def _corpus_failures(target: str, files, open_seen: dict | None = None) -> list[tuple[str, str]]:
+    """Each file through its target once: the files whose run raised, with the exception. With
+    ``open_seen``, an exception that is one of the target's open findings (ft.OPEN_FINDINGS: an input
+    `make fuzz` kept while it tolerated them) is counted there instead."""
+    fn = ft.TARGETS[target]
+    known = [(k, pred) for k, (t, _, _, pred) in ft.OPEN_FINDINGS.items() if t == target]
+    out = []
+    for p in files:
+        try:
+            fn(p.read_bytes())
+        except Exception as e:  # noqa: BLE001 - any escape is a regression, reported with its file
+            k = next((k for k, pred in known if pred(e)), None) if open_seen is not None else None
+            if k is None:
+                out.append((p.name, f"{type(e).__name__}: {e}"[:300]))
+            else:
+                open_seen[k] = open_seen.get(k, 0) + 1
+    return out
+
+
+def test_corpus_regression_every_file_once():
+    """Every file of every corpus folder (the named seeds, the crash inputs, what `make fuzz` kept) goes
+    through its target once, uninstrumented, and nothing unexpected escapes: the open findings'
+    reproducers are left to test_open_findings_are_still_open, and a kept input that hits an open finding
+    is only counted (it fails here once the finding leaves ft.OPEN_FINDINGS). The whole corpus takes a
+    few seconds (bound: 30 s, loaded CI)."""
+    if importlib.util.find_spec("atheris") is None:
+        targets = [t for t in ft.TARGETS if t not in _NEEDS_ATHERIS]
+    else:
+        targets = list(ft.TARGETS)
+    assert {p.name for p in CORPUS.iterdir() if p.is_dir()} == set(ft.TARGETS)
+    t0 = time.perf_counter()
+    fails, n, seen = {}, 0, {}
+    for target in targets:
+        files = sorted(p for p in (CORPUS / target).iterdir() if p.is_file() and (target, p.name) not in _OPEN_FILES)
+        assert files, target
+        n += len(files)
+        if bad := _corpus_failures(target, files, seen):
+            fails[target] = bad
+    dt = time.perf_counter() - t0
+    print(f"corpus: {n} files through {len(targets)} targets in {dt:.2f} s; open findings hit: {seen}")
+    assert not fails, fails
+    assert dt < 30.0, dt
+
+
+def test_corpus_holds_the_seeds_and_the_crash_inputs():
+    """The named files are those of ft.seed_corpus() (written by `tools/fuzz_all.py --write-seeds`), byte for
+    byte, except the Recorder's segments (written by the real Recorder: checked by reading them back); the
+    review's crash inputs are what the findings describe."""
+    for target, files in ft.seed_corpus().items():
+        for name, data in files.items():
+            p = CORPUS / target / name
+            assert p.is_file(), f"missing corpus file {p}"
+            if name.startswith("seed-recorder-segment"):
+                seg = ft.read_segment_bytes(p.read_bytes())
+                assert [b[0] for b in seg.blocks].count("mru") == 1
+                assert seg.complete is (name == "seed-recorder-segment")
+            else:
+                assert p.read_bytes() == data, f"{p} differs from seed_corpus() (tools/fuzz_all.py --write-seeds)"
+    c = CORPUS / "control"
+    assert ft.control_datagram((c / "crash-finding2-deep-brackets").read_bytes()) == b"[" * 3000
+    assert ft.control_datagram((c / "crash-finding2-deep-brackets-signed").read_bytes()) == ft.control_sign(b"[" * 2048)
+    body = (c / "crash-finding3-huge-integer-setpoint").read_bytes()[1:]
+    assert json.loads(body)["cmd"] == "SETPOINT" and len(str(json.loads(body)["alpha_rad"])) == 400
+    ws = (CORPUS / "console_ws" / "crash-finding11-deep-ws-json").read_bytes()
+    msg, max_bytes, _ = ft.console_input(ws)
+    assert isinstance(msg, str) and len(msg) <= max_bytes == 4096 and msg.count("[") > 2000
+    for target, names in ft.CRASH_FILES.items():
+        for name in names:
+            assert (CORPUS / target / name).is_file() and (target, name) not in _OPEN_FILES
+
+
+def _hits_open_finding(p: Path) -> bool:
+    seen: dict = {}
+    _corpus_failures("mcap", [p], seen)
+    return bool(seen)
+
+
+def test_mcap_corpus_through_open_recording(tmp_path):
+    """Each MCAP corpus file (the segment it stands for, ft.mcap_case) as the one segment of a real recording
+    (info.json and event log by the Recorder): open_recording gives a Recording whose columns all have one
+    length per channel, or raises LogCorruptError, nothing else."""
+    from helideck.io.recorder import LogCorruptError, Recorder, open_recording
+
+    folder = tmp_path / "rec"
+    with Recorder(folder, stats_s=1000.0) as r:
+        r.add_channel("mru", ["roll"])
+        r.record("mru", 1.0, [0.1])
+    (seg,) = (folder / "telemetry").iterdir()
+    fails, n_ok = [], 0
+    for p in sorted((CORPUS / "mcap").iterdir()):
+        if ("mcap", p.name) in _OPEN_FILES or _hits_open_finding(p):
+            continue  # (the open findings' inputs: their own test)
+        seg.write_bytes(ft.mcap_case(p.read_bytes())[1])  # the file the input stands for
+        try:
+            rec = open_recording(folder)
+        except LogCorruptError:
+            continue
+        except Exception as e:  # noqa: BLE001
+            fails.append((p.name, f"{type(e).__name__}: {e}"[:300]))
+            continue
+        for name, cols in rec.channels.items():
+            if len({len(v) for v in cols.values()} | {len(rec.session_of[name])}) != 1:
+                fails.append((p.name, f"channel {name}: columns of different lengths"))
+        n_ok += 1
+    assert not fails, fails
+    assert n_ok >= 5, n_ok  # the Recorder's segment, its torn half, the written ones
+
+
+@pytest.mark.parametrize("finding", sorted(ft.OPEN_FINDINGS))
+def test_open_findings_are_still_open(finding, request):
+    """Each open finding's reproducer still raises what it did (xfail, strict): a fix makes it pass, which
+    fails this test until the entry leaves ft.OPEN_FINDINGS and the file is renamed ``crash-...``."""
+    target, name, exc, pred = ft.OPEN_FINDINGS[finding]
+    request.applymarker(pytest.mark.xfail(strict=True, raises=exc, reason=f"open finding {finding}"))
+    try:
+        ft.TARGETS[target]((CORPUS / target / name).read_bytes())
+    except Exception as e:
+        assert pred(e), e  # (an AssertionError here is not ``exc``: the xfail then fails)
+        raise
+
+
+def _exchange(port, tx, dg: bytes, *, answer: bool) -> tuple[list, list, dict | None]:
+    """Send one datagram to a real port over loopback, poll until it is handled, answer as the runtime's
+    loop does (a refusal with the field, value and rule; the state for an accepted command), and return
+    ``(messages, rejects, the client's verified answer or None)``."""
+    from helideck.io.runtime import _refusal
+
+    tx.sendto(dg, port.sock.getsockname())
+    deadline = time.monotonic() + 5.0
+    out, rejects = [], []
+    while not (out or rejects) and time.monotonic() < deadline:
+        o, r = port.poll()
+        out += o
+        rejects += r
+        time.sleep(0.001)
+    assert len(out) + len(rejects) == 1, (out, rejects)
+    for addr, msg, err, echo in out:
+        ans = {"ok": True, **echo}
+        if msg is None:
+            ans.update(_refusal(err))
+        else:
+            ans.update(state="IDLE", cmd=msg.cmd)
+        port.reply(addr, ans)
+    got = None
+    try:
+        data = tx.recv(70000)
+        got = json.loads(ft.cm.verify(ft.CONTROL_KEY, data, max_body=ft.cm.MAX_ANSWER).decode())
+    except (TimeoutError, socket.timeout):
+        pass
+    assert (got is not None) is answer, (dg[:60], out, rejects, got)
+    return out, rejects, got
+
+
+def _port_survives_the_crash_inputs(port_cls):
+    port = port_cls(0, ft.CONTROL_KEY)
+    c = CORPUS / "control"
+    try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
+            tx.bind(("127.0.0.1", 0))
+            tx.settimeout(0.3)
+            # finding 2: the 3000-byte datagram of '[' is refused unauthenticated, unparsed, unanswered
+            _, rej, _ = _exchange(port, tx, ft.control_datagram((c / "crash-finding2-deep-brackets").read_bytes()),
+                                  answer=False)
+            assert "at most" in rej[0] and port.rejected == 1
+            # ... and behind the MAC, 2048 '[' reach the parser: refused as not JSON, answered
+            out, _, ans = _exchange(port, tx, ft.control_datagram(
+                (c / "crash-finding2-deep-brackets-signed").read_bytes()), answer=True)
+            assert out[0][1] is None and ans["ok"] is False and ans["parameter"] == "message" and port.invalid == 1
+            # finding 3: the 400-digit alpha_rad is refused by name, the sid and ctr echoed
+            out, _, ans = _exchange(port, tx, ft.control_datagram(
+                (c / "crash-finding3-huge-integer-setpoint").read_bytes()), answer=True)
+            assert ans["ok"] is False and ans["parameter"] == "alpha_rad" and "400 digits" in str(ans["value"])
+            assert ans["sid"] == ft.FUZZ_AUTH["sid"] and ans["ctr"] == ft.FUZZ_AUTH["ctr"] and port.invalid == 2
+            # finding 11's deep websocket message, sent to the control port: refused unauthenticated
+            _exchange(port, tx, (CORPUS / "console_ws" / "crash-finding11-deep-ws-json").read_bytes(), answer=False)
+            assert port.rejected == 2 and port.accepted == 0
+            # still usable: a fresh signed STATUS is accepted and answered
+            s = ft.cm.ClientSession(ft.CONTROL_KEY, "test:fuzz", "viewer")
+            out, _, ans = _exchange(port, tx, s.message("STATUS"), answer=True)
+            assert out[0][1].cmd == "STATUS" and ans["ok"] is True and ans["ctr"] == 1 and port.accepted == 1
+    finally:
+        port.close()
+
+
+def test_crash_inputs_through_the_real_control_port():
+    """The review's crash inputs over loopback UDP into a real _ControlPort (a test key, a free port):
+    each is refused (unauthenticated: counted, unanswered; authentic: a signed refusal naming the field),
+    nothing escapes poll(), and the port then accepts and answers a valid signed STATUS."""
+    from helideck.io.runtime import _ControlPort
+
+    _port_survives_the_crash_inputs(_ControlPort)
+
+
+@pytest.mark.skipif(importlib.util.find_spec("atheris") is None, reason="atheris is not installed")
+def test_atheris_issue15_campaigns(tmp_path):
+    """Short libFuzzer campaigns of the control, console_ws and mcap targets from their corpus (read only:
+    new inputs go to a temporary folder), concurrently, open findings tolerated (they have their own
+    xfail tests): each does all its runs without a crash."""
+    root = Path(__file__).resolve().parents[1]
+    runs = {"control": 3000, "console_ws": 6000, "mcap": 600}
+    env = dict(__import__("os").environ, HELIDECK_FUZZ_TOLERATE_OPEN="1")
+    procs = {}
+    for t, n in runs.items():
+        (tmp_path / t).mkdir()
+        procs[t] = subprocess.Popen([sys.executable, "tests/fuzz_targets.py", t, str(tmp_path / t), str(CORPUS / t),
+                                     f"-runs={n}", "-seed=1", "-rss_limit_mb=8192",
+                                     f"-artifact_prefix={tmp_path}/{t}-"],
+                                    cwd=root, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    try:
+        outs = {t: p.communicate(timeout=240)[0] for t, p in procs.items()}
+    finally:
+        for p in procs.values():
+            if p.poll() is None:
+                p.kill()
+    for t, out in outs.items():
+        assert procs[t].returncode == 0 and f"Done {runs[t]} runs" in out, f"{t}:\n{out[-4000:]}"
+
+
+@pytest.mark.parametrize("value, accepted", [("0.5", True), ("-1e6", True), ("1000000", True), ("1000001", False),
+                                             ("1e400", False), ("true", False), ('"0.1"', False), ("9" * 400, False),
+                                             ("[0.1]", False), ("null", False)])
+def test_control_reference_agrees_on_setpoint_numbers(value, accepted):
+    """The control target's reference and parse_body on the SETPOINT number slot (mode 2, template 0)."""
+    dg = ft.control_datagram(b"\x02\x00" + value.encode())
+    assert ft.check_control_datagram(dg) == ("accepted" if accepted else "invalid")
+
+
+def test_issue15_checks_catch_planted_bugs(monkeypatch):
+    """The new targets' checks fail on planted bugs: a control parser that lets RecursionError escape, a
+    replay guard that passes replays, a verify that skips the MAC; a console parser without its bounds, one
+    without the depth limit; an MCAP reader that raises struct.error on a torn tail, one that calls a torn
+    segment complete; the corpus runner reports a failing file; and the UDP check fails on a port whose
+    poll() raises."""
+    import struct as _struct
+
+    from helideck.io.recorder import _SegmentData
+    from helideck.io.runtime import _ControlPort
+
+    cm, c, w, m = ft.cm, CORPUS / "control", CORPUS / "console_ws", CORPUS / "mcap"
+    with monkeypatch.context() as mp:  # 1. json.loads without its RecursionError handling
+        mp.setattr(cm, "parse_body", lambda body: cm.validate_command(json.loads(body)))
+        with pytest.raises(RecursionError):
+            ft.target_control((c / "crash-finding2-deep-brackets-signed").read_bytes())
+    with monkeypatch.context() as mp:  # 2. replays pass
+        mp.setattr(cm.ReplayGuard, "check", lambda self, msg: None)
+        with pytest.raises(AssertionError, match="replayed"):
+            ft.target_control((c / "seed-status-signed").read_bytes())
+    with monkeypatch.context() as mp:  # 3. the MAC is not checked
+        mp.setattr(cm, "verify", lambda key, dg, max_body=cm.MAX_BODY: bytes(dg[36:]))
+        with pytest.raises(AssertionError, match="not authentic"):
+            ft.target_control((c / "seed-tampered-status").read_bytes())
+    with monkeypatch.context() as mp:  # 4. the console's parser as a bare json.loads
+        mp.setattr(ft, "parse_client_message", lambda data, **kw: json.loads(data))
+        with pytest.raises(RecursionError):
+            ft.target_console_ws((w / "crash-finding11-deep-ws-json").read_bytes())
+    with monkeypatch.context() as mp:  # 5. no depth limit
+        mp.setattr(ft, "parse_client_message", lambda data, **kw: json.loads(data))
+        with pytest.raises(AssertionError, match="reference refuses"):
+            ft.check_client_message(b'{"a":' + b"[" * 16 + b"]" * 16 + b"}")
+    real = ft._read_segment
+
+    def torn_raises(path):
+        seg = real(path)
+        if not seg.complete:
+            raise _struct.error("planted: unpack requires a buffer")
+        return seg
+
+    with monkeypatch.context() as mp:  # 6. a torn tail raises a foreign exception
+        mp.setattr(ft, "_read_segment", torn_raises)
+        with pytest.raises(_struct.error):
+            ft.target_mcap((m / "seed-recorder-segment-torn").read_bytes())
+    with monkeypatch.context() as mp:  # 7. a torn segment reads as complete
+        mp.setattr(ft, "_read_segment", lambda path: _SegmentData(real(path).blocks, True))
+        with pytest.raises(AssertionError, match="reads as complete"):
+            ft.target_mcap((m / "seed-written-lz4-cut").read_bytes())
+    with monkeypatch.context() as mp:  # 8. the corpus runner reports the file that fails
+        mp.setitem(ft.TARGETS, "control", lambda data: ft.target_control(data) if data[:1] != b"\x03" else 1 / 0)
+        bad = _corpus_failures("control", sorted(c.iterdir()))
+        assert [n for n, _ in bad] == ["seed-tampered-status"] and "ZeroDivisionError" in bad[0][1]
+
+    class NaivePort(_ControlPort):  # 9. a port that parses before it authenticates (finding 2's bug)
+        def poll(self):
+            try:
+                data, _ = self.sock.recvfrom(65536)
+            except BlockingIOError:
+                return [], []
+            json.loads(data)
+            return [], ["never"]
+
+    with pytest.raises(RecursionError):
+        _port_survives_the_crash_inputs(NaivePort)

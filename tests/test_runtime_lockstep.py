@@ -97,6 +97,11 @@ def test_mru_fault_holds_ramps_to_neutral_then_rearm_or_resume(tmp_path, fault, 
     P = np.column_stack([L["L1"], L["L2"], L["L3"]])
     j, i = np.searchsorted(L["t"], t_back) - 1, np.searchsorted(L["t"], t_lost)
     assert np.max(np.abs(P[j] - rig.rt.home)) < max(0.3 * np.max(np.abs(P[i] - rig.rt.home)), 0.01)
+    # A1: from the loss to the return, no command step above a_max T^2 (the hold brakes, the ramp is
+    # acceleration-limited)
+    C = np.column_stack([L["Lcmd1"], L["Lcmd2"], L["Lcmd3"]])
+    w = (L["t"] >= t_lost - rig.rt.T) & (L["t"] <= t_back)
+    assert np.max(np.abs(np.diff(C[w], 2, axis=0))) <= rig.rt.a_max * rig.rt.T ** 2 * (1 + 1e-9)
     # back only after recover_s of good samples
     assert t_back - (rig.t_mru0 + win[1] - base) >= rig.cfg.supervisor.recover_s - 0.05
     lp = rec.channels["loop"]

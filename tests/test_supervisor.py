@@ -185,7 +185,7 @@ def test_ramp_step_limits_and_lands():
     for _ in range(200):
         p, v, tgt = rng.uniform(-1, 1, 3), rng.uniform(-0.3, 0.3, 3), rng.uniform(-1, 1, 3)
         e0, v0 = tgt - p, v.copy()
-        traj = []
+        traj = [p.copy()]
         for k in range(8000):
             p2, v2 = ramp_step(p, v, tgt, vm, am, dt)
             assert np.all(np.abs(v2) <= vm + 1e-12)
@@ -202,6 +202,9 @@ def test_ramp_step_limits_and_lands():
         toward = np.sign(v0) == np.sign(e0)
         # beyond the target: what the initial speed towards it forces, plus at most one step of travel
         assert np.all(over <= np.where(toward, v0 ** 2 / (2 * am), 0.0) + vm * dt + 1e-9)
+        # no command step above a_max dt^2 (REFERENCES.md A1): the landing too, and standing still after it
+        P = np.vstack(traj + [traj[-1]])
+        assert np.max(np.abs(np.diff(P, 2, axis=0))) <= am * dt * dt * (1 + 1e-9) + 1e-15
 
 
 @settings(max_examples=300, deadline=None, derandomize=True)

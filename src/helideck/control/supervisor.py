@@ -397,12 +397,17 @@ def ramp_step(position: np.ndarray, velocity: np.ndarray, target: np.ndarray, v_
               dt: float) -> tuple[np.ndarray, np.ndarray]:
     """One step of a time-optimal ramp of each axis to ``target`` within ``|v| <= v_max``, ``|a| <= a_max``.
 
-    The velocity wanted is the largest that can still stop at the target braking one step of
-    ``a_max dt`` at a time (the discrete ``sqrt(2 a_max |e|)``), capped at ``v_max`` and reached within
-    ``a_max dt`` of the current velocity; near the target the step lands on it exactly. It passes the
-    target by at most one step of travel (``v_max dt``, the braking point falls between two ticks),
-    plus what an initial speed towards the target above the braking curve forces. Vectorised over the axes; the runtime calls it once per tick in HOLD's
-    ramp (a per-tick computation, not a loop over samples)."""
+    The position advances by the new velocity (``p + v_new dt``: a set-point per tick, held over it), so
+    the command's second difference is ``(v_new - v) dt``, never above ``a_max dt^2`` (REFERENCES.md A1:
+    no command step above ``a_max T^2``). The velocity wanted is the largest that can still stop at the
+    target braking one step of ``a_max dt`` at a time (the discrete ``sqrt(2 a_max |e|)``: the distance
+    ``dt (v + (v - a dt) + ... )``), capped at ``v_max`` and reached within ``a_max dt`` of the current
+    velocity. Near the target the step lands on it exactly when that too is within ``a_max dt`` of the
+    velocity and one more ``a_max dt`` brings it to rest (``|e| <= a_max dt^2``); the next step stops.
+    It passes the target by at most one step of travel (``v_max dt``, the braking point falls between
+    two ticks), plus what an initial speed towards the target above the braking curve forces. Vectorised
+    over the axes; the runtime calls it once per tick in HOLD's ramp (a per-tick computation, not a loop
+    over samples)."""
     check_positive("v_max", v_max)
     check_positive("a_max", a_max)
     check_positive("dt", dt)
@@ -413,12 +418,13 @@ def ramp_step(position: np.ndarray, velocity: np.ndarray, target: np.ndarray, v_
     # (the discrete form of sqrt(2 a |e|): the continuous one overshoots by about v dt)
     ad = a_max * dt
     v_want = np.sign(e) * np.minimum(v_max, ad * (np.sqrt(0.25 + 2.0 * np.abs(e) / (ad * dt)) - 0.5))
-    dv = np.clip(v_want - v, -a_max * dt, a_max * dt)
+    dv = np.clip(v_want - v, -ad, ad)
     v_new = v + dv
-    p_new = p + 0.5 * (v + v_new) * dt
-    # the last step: within half an acceleration step of the target at a speed one step can kill, land on it
-    e_abs, v_abs = np.abs(e), np.abs(v)
-    land = (e_abs <= 0.5 * a_max * dt * dt + 0.5 * v_abs * dt + 1e-15) & (v_abs <= a_max * dt + 1e-15)
-    p_new = np.where(land, target, p_new)
-    v_new = np.where(land, 0.0, v_new)
+    p_new = p + v_new * dt
+    # the last step: the velocity that lands exactly on the target, when one step reaches it and the next
+    # stops from it (each within a_max dt)
+    v_land = e / dt
+    land = (np.abs(e) <= ad * dt * (1 + 1e-12)) & (np.abs(v_land - v) <= ad * (1 + 1e-12))
+    p_new = np.where(land, np.asarray(target, float), p_new)
+    v_new = np.where(land, v_land, v_new)  # on the target, the next step comes to rest (v_want = 0)
     return p_new, v_new

@@ -855,6 +855,7 @@ class Runtime:
         ctrl_word = None
         mode_prev = None
         fade_from, t_enter = self.home.copy(), 0.0
+        hold_at = self.home.copy()
         pending_reset: float | None = None
         sing_margin, sing_next = 1.0, 0.0
         mru_verdict_prev = None
@@ -1113,7 +1114,11 @@ class Runtime:
                 elif mode is Mode.RAMP_NEUTRAL:
                     L_cmd, v_cmd = ramp_step(L_cmd, v_cmd, self.home, self.v_max, self.a_max, T)
                 elif mode is Mode.HOLD_POSITION:
-                    v_cmd = np.zeros(3)
+                    # brake the command to rest within a_max (never a frozen set-point: REFERENCES.md A1, no
+                    # step above a_max T^2), then hold there
+                    if mode_prev is not Mode.HOLD_POSITION:
+                        hold_at = L_cmd + np.sign(v_cmd) * v_cmd * v_cmd / (2.0 * self.a_max)
+                    L_cmd, v_cmd = ramp_step(L_cmd, v_cmd, hold_at, self.v_max, self.a_max, T)
                 else:  # QUICK_STOP, DISABLED: the drives stop themselves; the command follows the legs
                     L_cmd, v_cmd = L_use.copy(), np.zeros(3)
                 if mode is not Mode.SETPOINT:
