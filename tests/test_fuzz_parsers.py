@@ -419,8 +419,11 @@ def test_receiver_classifies_fuzzed_datagrams(fmt):
             while rx.counts.datagrams < min(k + 50, len(dgs)) and time.monotonic() < deadline:
                 got += rx.poll(now=k * 0.01)
             status, sample, age = rx.current(k * 0.01 + 0.01)
-            if status == "VALID":
-                assert sample is rx.last_valid.sample and age <= 0.05 and rx.last is rx.last_valid
+            if status == "VALID":  # the last valid sample, fresh, and nothing the MRU declared bad after it
+                assert sample is rx.last_valid.sample and age <= 0.05
+                assert rx.last is rx.last_valid or rx.last.verdict == "OUT_OF_RANGE"
+            elif rx.last is not None and rx.last.verdict == "OUT_OF_RANGE":  # rejected only: unusable once stale
+                assert rx.last_valid is None or k * 0.01 + 0.01 - rx.last_valid.t_rx > 0.05
         assert rx.counts.datagrams == len(dgs)
         c = rx.counts
         assert c.samples == len(got) == c.valid + c.invalid + c.out_of_range + c.frozen

@@ -201,9 +201,13 @@ def test_heave_jump_in_one_period_rejected_same_change_over_1s_accepted(nominal)
     v = [c.verdict for c in got]
     assert v[20] == "OUT_OF_RANGE" and v.count("OUT_OF_RANGE") == 1 and v.count("VALID") == 40
     assert m.counts.rate_rejects == 1 and m.counts.out_of_range == 1
-    # the rejected sample never became the controller's: current() says why, the last valid one stays
+    # the rejected sample never became the controller's: the last valid one stays in use while fresh, and
+    # once it is stale_s old current() says why (OUT_OF_RANGE, not STALE)
     m2, got2 = _lockstep(calm + [(0.0, 0.0, 1.0)], nominal_period_s=nominal)
-    assert m2.current(0.405)[:2] == ("OUT_OF_RANGE", None) and m2.last_valid.sample.heave_m == pytest.approx(0.01)
+    t_last = got2[-1].t_rx
+    st_, smp, _ = m2.current(t_last)
+    assert st_ == "VALID" and smp is m2.last_valid.sample and smp.heave_m == pytest.approx(0.01)
+    assert m2.current(m2.last_valid.t_rx + m2.stale_s + 1e-6)[:2] == ("OUT_OF_RANGE", None)
     # the same 1 m over 1 s: as a ramp (1 m/s) ...
     ramp = calm + [(0.0, 0.0, 0.02 * k) for k in range(1, 51)]
     m3, got3 = _lockstep(ramp, nominal_period_s=nominal)

@@ -86,7 +86,8 @@ def test_mru_fault_holds_ramps_to_neutral_then_rearm_or_resume(tmp_path, fault, 
     t_fault = rig.t_mru0 + win[0] - base
     t_lost = _t_of(rec, "MRU_LOST")[0]
     # detection: stale after stale_s; frozen after frozen_n samples (10 at 50 Hz); else the next sample
-    assert 0.0 <= t_lost - t_fault <= {"silent": 0.1, "frozen": 0.2}.get(fault, 0.02) + 2 * rig.rt.T
+    # (implausible samples are rejected, not acted on: the input goes on the last valid sample until stale)
+    assert 0.0 <= t_lost - t_fault <= {"silent": 0.1, "frozen": 0.2, "out_of_range": 0.1}.get(fault, 0.02) + 2 * rig.rt.T
     assert not any(k in c for k in ("QUICK_STOP", "STOPPED", "LIMIT_TRACKING", "DRIVE_FAULT"))
     L = rec.channels["legs"]
     V = np.column_stack([L["v1"], L["v2"], L["v3"]])
@@ -741,3 +742,55 @@ def test_polls_and_an_unattended_start_never_arm_the_deadman(tmp_path):
     rig.each_tick.append(lambda r: r.send("STATUS", role="viewer") if r.clock.now() - r.rt._t0 < 2.0 else None)
     s = rig.run()
     assert s["state"] == "COMPENSATING" and "DEADMAN" not in codes(rig.recording())
+
+
+def test_a_reset_outside_a_stop_touches_nothing(tmp_path):
+    """A RESET while compensating is refused (answered so) and sends nothing to the drives: no disable, not
+    even for one tick."""
+    port = free_port()
+    cfg = config(tmp_path, runtime={"control_port": port, "deadman_s": 0.0})
+    rig = LockstepRig(tmp_path, cfg=cfg, duration_s=5.0)
+    words = []
+    orig = rig.bus.control
+    rig.bus.control = lambda **kw: (words.append((rig.state(), rig.clock.now() - rig.rt._t0, kw)), orig(**kw))[1]
+    rig.at(rig.in_state("COMPENSATING"), lambda r: None)
+    rig.at(3.0, lambda r: r.send("RESET"))
+    rig.run()
+    assert rig.summary["state"] == "COMPENSATING"
+    assert not [w for s_, t, w in words if s_ == "COMPENSATING" and t < 4.9], words  # (the run's end stops them)
+    refused = [a for a in rig.answers() if a.get("ok") is False]
+    assert refused and "nothing to reset" in refused[0]["error"]
+
+
+def test_one_implausible_sample_is_rejected_and_changes_nothing(tmp_path):
+    """A4: one datagram with a +20 deg roll inserted between two samples while compensating is rejected
+    (counted, a rate-limited MRU_REJECTED alarm), the runtime stays COMPENSATING, and the commands are
+    identical to the run without it."""
+    import dataclasses
+
+    from helideck.io.mru_codecs import encode_tss1_sample
+
+    runs = []
+    for glitch in (False, True):
+        d = tmp_path / str(glitch)
+        d.mkdir()
+        rig = LockstepRig(d, duration_s=6.0)
+        if glitch:
+            i = next(k for k, (t, _) in enumerate(rig.schedule) if t - rig.schedule[0][0] >= 4.0)
+            from helideck.io.runtime import scenario_mru_samples
+
+            smp = scenario_mru_samples(rig.cfg.scenario, 11.0)[0]
+            s0 = min(smp, key=lambda x: abs(x.t_s - (rig.schedule[i][0] - rig.schedule[0][0] + smp[0].t_s)))
+            bad = encode_tss1_sample(dataclasses.replace(s0, roll_rad=s0.roll_rad + math.radians(20.0)))
+            t_ins = 0.5 * (rig.schedule[i][0] + rig.schedule[i + 1][0])
+            rig.schedule.insert(i + 1, (t_ins, bad))
+            rig.rx = rig.rt._mru = type(rig.rx)(rig.schedule, "tss1", t0=rig.t_mru0, stale_s=rig.cfg.mru.stale_s,
+                                                frozen_n=rig.cfg.mru.frozen_n)
+        s = rig.run()
+        rec = rig.recording()
+        runs.append((s, codes(rec), np.column_stack([rec.channels["legs"][f"Lcmd{j}"] for j in (1, 2, 3)]),
+                     rig.rx.counts))
+    (s0_, c0, C0, n0), (s1, c1, C1, n1) = runs
+    assert s1["state"] == "COMPENSATING" and "MRU_LOST" not in c1 and "HOLD" not in c1
+    assert n1.out_of_range == n0.out_of_range + 1 and "MRU_REJECTED" in c1 and "MRU_REJECTED" not in c0
+    assert C0.shape == C1.shape and np.array_equal(C0, C1)

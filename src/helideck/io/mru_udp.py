@@ -293,14 +293,20 @@ class MruInput:
 
     def current(self, now: float) -> tuple[str, AttitudeSample | None, float]:
         """``(status, sample, age)``: VALID with the last valid sample when it is fresh; otherwise the
-        reason (STALE, or the last sample's verdict when the last sample was not valid) and no sample."""
-        if self.last is not None and self.last.verdict != "VALID" and self.last.t_rx >= (self.last_valid.t_rx if self.last_valid else -math.inf):
+        reason and no sample. A sample the MRU itself declares INVALID, or a FROZEN stream, makes the
+        input unusable at once (the sensor says so); an OUT_OF_RANGE sample (implausible value or rate)
+        is only rejected (REFERENCES.md A4: the controller's output is unchanged by it): the input stays
+        VALID on the last valid sample until that is ``stale_s`` old, and is then reported as the last
+        sample's verdict (OUT_OF_RANGE) rather than STALE."""
+        after_valid = self.last is not None and self.last.verdict != "VALID" and \
+            self.last.t_rx >= (self.last_valid.t_rx if self.last_valid else -math.inf)
+        if after_valid and self.last.verdict != "OUT_OF_RANGE":
             return self.last.verdict, None, now - self.last.t_rx
         if self.last_valid is None:
-            return "STALE", None, math.inf
+            return ("OUT_OF_RANGE" if after_valid else "STALE"), None, math.inf
         age = now - self.last_valid.t_rx
         if age > self.stale_s:
-            return "STALE", None, age
+            return ("OUT_OF_RANGE" if after_valid else "STALE"), None, age
         return "VALID", self.last_valid.sample, age
 
     def close(self) -> None:  # pragma: no cover - abstract

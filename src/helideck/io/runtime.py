@@ -878,6 +878,7 @@ class Runtime:
         mru_now = (0.0, 0.0, 0.0)
         pub_next = 0.0
         over_streak = 0
+        mru_rejected, mru_rejected_event = 0, -math.inf
         last_auth = -math.inf
         deadman_armed = False  # by a START, SETPOINT or HOME over the control port (not an unattended start)
         reject_n, reject_event = 0, -math.inf
@@ -909,13 +910,20 @@ class Runtime:
                     s = c.sample
                     yaw = s.yaw_rad if math.isfinite(s.yaw_rad) else 0.0
                     valid = c.verdict == "VALID"
-                    self.comp.update(now, s.roll_rad, s.pitch_rad, s.heave_m, yaw, valid=valid)
+                    if c.verdict != "OUT_OF_RANGE":  # an implausible sample is dropped, not even held (A4)
+                        self.comp.update(now, s.roll_rad, s.pitch_rad, s.heave_m, yaw, valid=valid)
                     new_valid |= valid
                     rec.record("mru", now, (s.roll_rad, s.pitch_rad, s.heave_m, yaw, VERDICT_CODES.get(c.verdict, 9)))
+                    if c.verdict == "OUT_OF_RANGE":
+                        mru_rejected += 1
                     if valid:
                         deck_R = _rot(s.roll_rad, s.pitch_rad, 0.0)
                         ship_heave = s.heave_m
                         mru_now = (s.roll_rad, s.pitch_rad, s.heave_m)
+                if mru_rejected and now - mru_rejected_event >= 10.0:  # A4: a rate-limited alarm
+                    rec.event("MRU_REJECTED", f"{mru_rejected} implausible MRU sample(s) rejected (out of range or "
+                              "too fast a change; not used)", t_mono=now, severity="warning", count=mru_rejected)
+                    mru_rejected, mru_rejected_event = 0, now
                 verdict, _, _ = mru.current(now)
                 mru_ok = verdict == "VALID"
                 if verdict != mru_verdict_prev:
@@ -1048,8 +1056,12 @@ class Runtime:
                 for c in cmds:
                     w, r_ = who_of.get(c, ("auto-start", None))
                     rec.event("COMMAND", f"{c} by {w}" + (f" ({r_})" if r_ else ""), t_mono=now, command=c, who=w, role=r_)
-                reset_refused = "nothing to reset (not latched)" if ("RESET" in cmds and not sup.latched) else None
-                if "RESET" in cmds:  # the drives' fault reset first; the supervisor's reset when they are clear
+                reset_refused = ("nothing to reset (not latched, no drive fault)"
+                                 if ("RESET" in cmds and not sup.latched and not any(fault)) else None)
+                if "RESET" in cmds and not reset_refused:
+                    # the drives' fault reset first (it disables them: only in a stop, or with a drive faulted
+                    # while OFF), the supervisor's reset when they are clear; a RESET while compensating is
+                    # refused and touches nothing
                     auto.clear()
                     bus.control(enable=False, fault_reset=True)
                     ctrl_word = None
