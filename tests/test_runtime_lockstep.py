@@ -794,3 +794,27 @@ def test_one_implausible_sample_is_rejected_and_changes_nothing(tmp_path):
     assert s1["state"] == "COMPENSATING" and "MRU_LOST" not in c1 and "HOLD" not in c1
     assert n1.out_of_range == n0.out_of_range + 1 and "MRU_REJECTED" in c1 and "MRU_REJECTED" not in c0
     assert C0.shape == C1.shape and np.array_equal(C0, C1)
+
+
+@pytest.mark.parametrize("drop, degraded, lost", [(0.0, False, False), (0.3, True, False), (0.6, True, True)])
+def test_sample_loss_is_an_alarm_then_a_loss(tmp_path, drop, degraded, lost):
+    """A5: 0-60 % of the datagrams lost at random: no exception; above mru.degraded_loss (10 %) an alarm
+    and compensation goes on (the deck still well below the ship); above mru.max_loss (50 %) the input
+    counts as lost (LOSSY), HOLD as for a stale MRU. The stale timeout is 0.3 s here (15 samples): what is
+    tested is the loss rate, not the gaps (at 30 % random loss a run of five lost samples, 0.1 s, comes
+    about once in 400 samples, and the default 0.1 s would hold for it, as it should)."""
+    cfg = config(tmp_path, mru={"stale_s": 0.3})
+    rig = LockstepRig(tmp_path, plan=FaultPlan(drop=drop, seed=11), duration_s=8.0, cfg=cfg)
+    s = rig.run()
+    rec = rig.recording()
+    c = codes(rec)
+    assert ("MRU_DEGRADED" in c) == degraded, c
+    assert ("MRU_LOSSY" in c) == lost and ("MRU_LOST" in c) == lost
+    if not lost:
+        assert s["state"] == "COMPENSATING"
+        t_start = _t_of(rec, "START")[0]
+        deck = _deck_std(rec, t_start + 2.5, t_start + 7.5)
+        ship = _ship_std(rec, t_start + 2.5, t_start + 7.5)
+        assert deck[0] < 0.35 * ship[0], (deck, ship)
+    else:
+        assert s["state"] == "HOLD"

@@ -145,7 +145,7 @@ def validate_command(obj: Any) -> BaseModel:
     if len(obj) > 16:
         raise ParameterError("message", f"<{len(obj)} keys>", "at most 16 keys")
     c = obj.get("cmd")
-    if isinstance(c, str) and len(c) <= 16:
+    if isinstance(c, str) and len(c) <= 16 and c.isascii():  # ASCII only: 'ſtop'.upper() is 'STOP'
         obj = {**obj, "cmd": c.upper()}
     try:
         return _ADAPTER.validate_python(obj)

@@ -59,7 +59,7 @@ STATE_CODES = {s: i for i, s in enumerate(State)}
 MODE_CODES = {m: i for i, m in enumerate(Mode)}
 LEAD_TICKS = 0.0  # extra prediction horizon in ticks (see docs/runtime.md: 2 ticks made the loopback residual worse)
 _TRACKED = (Mode.TRACK, Mode.HOLD_POSITION, Mode.RAMP_NEUTRAL, Mode.HOMING, Mode.SETPOINT)
-VERDICT_CODES = {"VALID": 0, "INVALID": 1, "OUT_OF_RANGE": 2, "FROZEN": 3, "STALE": 4}
+VERDICT_CODES = {"VALID": 0, "INVALID": 1, "OUT_OF_RANGE": 2, "FROZEN": 3, "STALE": 4, "LOSSY": 5}
 
 
 # ----------------------------------------------------------------------------------------------- config
@@ -109,6 +109,10 @@ class MruSection(_Strict):
     source: str | None = Field(None, description="HOST or HOST:PORT: datagrams from any other sender are rejected "
                                "(counted); default: any sender (loopback binding only)")
     max_per_tick: int = Field(32, ge=1, le=10000, description="datagrams read per tick at most (the rest wait)")
+    loss_window_s: float = Field(2.0, gt=0.0, le=60.0, description="window of the sample-loss estimate (valid samples "
+                                 "received against rate_hz)")
+    degraded_loss: float = Field(0.1, gt=0.0, lt=1.0, description="loss above it: MRU_DEGRADED alarm (compensation goes on)")
+    max_loss: float = Field(0.5, gt=0.0, lt=1.0, description="loss above it: the input counts as lost (LOSSY: HOLD, as stale)")
     max_rate_deg_s: float = Field(60.0, gt=0.0, le=10000.0, description="roll/pitch rate plausibility limit")
     max_heave_rate_m_s: float = Field(15.0, gt=0.0, le=1000.0, description="heave rate plausibility limit")
 
@@ -227,6 +231,9 @@ def runtime_config_from_mapping(data: dict, origin: str = "<mapping>") -> Runtim
         raise ConfigError("runtime.max_tick_ms", r.max_tick_ms, f"< drives.watchdog_ms ({d.watchdog_ms} ms)", detail=origin)
     if r.max_tick_ms is not None and r.max_tick_ms <= period_ms:
         raise ConfigError("runtime.max_tick_ms", r.max_tick_ms, f"> one control period ({period_ms:.4g} ms)", detail=origin)
+    if schema.mru.degraded_loss >= schema.mru.max_loss:
+        raise ConfigError("mru.degraded_loss", schema.mru.degraded_loss, f"< mru.max_loss ({schema.mru.max_loss:g})",
+                          detail=origin)
     sc = _scenario(r.scenario)
     return RuntimeConfig(schema, sc, origin)
 
@@ -879,6 +886,9 @@ class Runtime:
         pub_next = 0.0
         over_streak = 0
         mru_rejected, mru_rejected_event = 0, -math.inf
+        mcfg = cfg.mru
+        valid_t: deque = deque()
+        t_first_valid, degraded = math.inf, False
         last_auth = -math.inf
         deadman_armed = False  # by a START, SETPOINT or HOME over the control port (not an unattended start)
         reject_n, reject_event = 0, -math.inf
@@ -917,6 +927,7 @@ class Runtime:
                     if c.verdict == "OUT_OF_RANGE":
                         mru_rejected += 1
                     if valid:
+                        valid_t.append(now)
                         deck_R = _rot(s.roll_rad, s.pitch_rad, 0.0)
                         ship_heave = s.heave_m
                         mru_now = (s.roll_rad, s.pitch_rad, s.heave_m)
@@ -925,6 +936,24 @@ class Runtime:
                               "too fast a change; not used)", t_mono=now, severity="warning", count=mru_rejected)
                     mru_rejected, mru_rejected_event = 0, now
                 verdict, _, _ = mru.current(now)
+                # A5: the sample loss over the last window (valid samples against the MRU's rate): an alarm
+                # when degraded, the input lost (LOSSY) beyond max_loss
+                while valid_t and valid_t[0] <= now - mcfg.loss_window_s:
+                    valid_t.popleft()
+                if valid_t and now - t_first_valid >= mcfg.loss_window_s:
+                    loss = 1.0 - len(valid_t) / (mcfg.rate_hz * mcfg.loss_window_s)
+                    if not degraded and loss > mcfg.degraded_loss:
+                        degraded = True
+                        rec.event("MRU_DEGRADED", f"MRU sample loss {100 * loss:.0f} % over {mcfg.loss_window_s:g} s "
+                                  f"(alarm above {100 * mcfg.degraded_loss:.0f} %)", t_mono=now, severity="warning",
+                                  loss=loss)
+                    elif degraded and loss < 0.5 * mcfg.degraded_loss:
+                        degraded = False
+                        rec.event("MRU_NOMINAL", f"MRU sample loss {100 * loss:.0f} %", t_mono=now, loss=loss)
+                    if verdict == "VALID" and loss > mcfg.max_loss:
+                        verdict = "LOSSY"
+                elif valid_t and t_first_valid == math.inf:
+                    t_first_valid = valid_t[0]
                 mru_ok = verdict == "VALID"
                 if verdict != mru_verdict_prev:
                     rec.event("MRU_" + verdict, f"MRU input {verdict}", t_mono=now)
