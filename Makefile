@@ -7,7 +7,7 @@ STAMP  := $(VENV)/.installed
 OUT    ?= out
 NPROC  ?= $(shell nproc 2>/dev/null || echo 2)
 
-.PHONY: demo reproduce test bench venv clean browser console
+.PHONY: demo reproduce test bench venv clean browser console fuzz
 
 $(STAMP): requirements.lock pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -54,6 +54,11 @@ bench: $(STAMP)
 	$(PY) benchmarks/bench_campaign.py
 	$(PY) benchmarks/bench_optimise.py
 	$(PY) benchmarks/bench_runtime_timing.py
+
+# every atheris target (tests/fuzz_targets.py) for 1e6 runs or 10 minutes on its corpus in tests/fuzz_corpus/,
+# the corpus kept (minimised), executions/s reported (docs/fuzzing.md); FUZZ_ARGS="--max-time 20" for a short run
+fuzz: $(STAMP)
+	$(PY) tools/fuzz_all.py --runs 1000000 --max-time 600 $(FUZZ_ARGS)
 
 clean:
 	rm -rf $(VENV) $(OUT) build src/*.egg-info

@@ -739,7 +739,7 @@ def ref_command(body: bytes) -> dict | None:
     if not isinstance(obj, dict) or len(obj) > 16:
         return None
     c = obj.get("cmd")
-    cmd = c.upper() if isinstance(c, str) and len(c) <= 16 else c
+    cmd = c.upper() if isinstance(c, str) and len(c) <= 16 and c.isascii() else c
     if cmd not in _CMD_KEYS or set(obj) - {"cmd", *_AUTH_KEYS, *_CMD_KEYS[cmd]}:
         return None
     out = {k: None for k in _AUTH_KEYS}
