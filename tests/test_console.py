@@ -870,3 +870,20 @@ def test_simulate_source_gives_the_runtime_its_key_and_deadman(tmp_path):
     assert Path(rt["control_key_file"]).is_absolute() and rt["deadman_s"] == 2.0
     assert not (tmp_path / "sim").exists()  # nothing written before start()
     src.stop()
+
+
+def test_token_compare_is_constant_time_and_checks_every_role(monkeypatch):
+    """B6: the token check goes through hmac.compare_digest for every role, whatever matches (no early
+    exit that a timing could tell apart), and never through ==."""
+    import hmac as _hmac
+
+    from helideck.io import console as C
+
+    calls = []
+    real = _hmac.compare_digest
+    monkeypatch.setattr(C.hmac, "compare_digest", lambda a, b: (calls.append((a, b)), real(a, b))[1])
+    t = Tokens.generate()
+    for tok, role in ((t.viewer, "viewer"), (t.engineer, "engineer"), ("x" * 30, None)):
+        calls.clear()
+        assert t.role_of(tok) == role
+        assert len(calls) == 3 and {b for _, b in calls} == {t.viewer.encode(), t.operator.encode(), t.engineer.encode()}

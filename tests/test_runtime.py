@@ -95,6 +95,8 @@ def test_wall_clock_jump_changes_nothing(tmp_path, monkeypatch):
     assert tm == sorted(tm)
     lp = rec.channels["loop"]
     assert np.all(lp["period"] < 0.2) and np.all(lp["period"] > 0)
+    for name, ch in rec.channels.items():  # every channel's log time monotonic through the jump
+        assert np.all(np.diff(ch["t"]) >= 0), name
     walls = [e["t_wall"] for e in rec.events if "t_wall" in e]
     assert walls  # the events' wall stamps are there (and may jump); the schedule did not
 
@@ -121,6 +123,8 @@ def test_wall_clock_jump_changes_nothing(tmp_path, monkeypatch):
     ({"supervisor": {"mru_recovery": "sometimes"}}, "supervisor.mru_recovery = 'sometimes' is invalid"),
     ({"mru": {"source": "host:99999"}}, "mru.source = 'host:99999' is invalid"),
     ({"mru": {"max_per_tick": 0}}, "mru.max_per_tick = 0 is invalid"),
+    ({"mru": {"format": "km-binary"}}, "mru.format = 'km-binary' is invalid"),
+    ({"mru": {"degraded_loss": 0.6}}, "mru.degraded_loss = 0.6 is invalid: must be < mru.max_loss"),
 ])
 def test_invalid_configs_are_refused_before_anything_starts(tmp_path, over, match):
     with pytest.raises(ConfigError) as ei:

@@ -54,6 +54,9 @@ def test_a_lockstep_run_is_deterministic(tmp_path):
         rig = LockstepRig(d, duration_s=4.0, plan=FaultPlan(drop=0.1, reorder=0.1, seed=5))
         s = rig.run()
         rec = rig.recording()
+        for name, ch in rec.channels.items():  # C4: per channel, log time never goes back
+            assert np.all(np.diff(ch["t"]) >= 0), name
+        assert [e["t_mono"] for e in rec.events] == sorted(e["t_mono"] for e in rec.events)
         out.append(([(e["code"], round(e["t_mono"] - rig.rt._t0, 9)) for e in rec.events if e["code"] != "RUNTIME_END"],
                     np.column_stack([rec.channels["legs"][f"L{j}"] for j in (1, 2, 3)]), s["ticks"]))
     assert out[0][0] == out[1][0]
@@ -190,10 +193,16 @@ def test_a_dead_drive_link_stops_all_axes_before_the_drives_own_watchdog(tmp_pat
     axes quick-stopped by the runtime; the dead axis's own watchdog stops it."""
     rig = LockstepRig(tmp_path, duration_s=5.0)
     t = {}
+    stopped_at = {}
     rig.at(3.5, lambda r: (r.bus.lose(0, 10 ** 6, request=True), t.setdefault("dead", r.clock.now())))
+    rig.each_tick.append(lambda r: stopped_at.setdefault("t", r.clock.now())
+                         if "dead" in t and np.max(np.abs(r.sd.vel)) < 1e-9 and "t" not in stopped_at else None)
     rig.run()
     rec = rig.recording()
     t_lost = _t_of(rec, "COMM_LOST")[0]
+    # every axis at rest within the quick-stop ramp (v_max / a_max of the drives) and a tick after the loss
+    v0 = rig.rt.v_max
+    assert stopped_at["t"] - t_lost <= v0 / rig.sd.a_max + 2 * rig.rt.T, (stopped_at, t_lost)
     assert t_lost - t["dead"] <= (rig.cfg.drives.max_missed + 1) * rig.rt.T
     assert t_lost - t["dead"] < rig.cfg.drives.watchdog_ms * 1e-3
     assert not rig.sd.enabled.any() and np.max(np.abs(rig.sd.vel)) < 1e-6
@@ -502,6 +511,10 @@ def test_isolated_overruns_are_counted_and_skipped_without_a_stop(tmp_path):
     big = np.flatnonzero(lp["period"] > 0.03)
     after = lp["period"][big[big + 1 < lp["period"].size] + 1]
     assert big.size >= 30 and np.all(after > 0.5 * rig.rt.T)
+    # A10: a late tick never becomes a command jump (each step within the speed limit over one period)
+    L = rig.recording().channels["legs"]
+    C = np.column_stack([L["Lcmd1"], L["Lcmd2"], L["Lcmd3"]])
+    assert np.max(np.abs(np.diff(C, axis=0))) <= rig.rt.v_max * rig.rt.T * (1 + 1e-9)
     ph = ((lp["t"] - lp["t"][0]) / rig.rt.T) % 1.0
     assert np.max(np.minimum(ph, 1 - ph)) < 1e-6  # on the grid t0 + k T exactly (virtual clock)
 
@@ -818,3 +831,41 @@ def test_sample_loss_is_an_alarm_then_a_loss(tmp_path, drop, degraded, lost):
         assert deck[0] < 0.35 * ship[0], (deck, ship)
     else:
         assert s["state"] == "HOLD"
+
+
+def test_a_drive_fault_resets_only_on_a_rising_edge(tmp_path):
+    """A7 / B9 (iv): the drives' fault reset acts on the rising edge of the reset bit: a bit held high does
+    not reset a fault that comes after the edge; clearing it and raising it again does."""
+    from helideck.io.drives import LockstepDrives, SimDrives
+    from helideck.io.runtime import VirtualClock
+
+    clk = VirtualClock()
+    sd = SimDrives(initial_m=(0.6, 0.6, 0.6))
+    bus = LockstepDrives(sd, clk)
+    bus.configure(100)
+    bus.control(enable=True)
+    for _ in range(5):
+        clk.advance(0.005)
+        bus.cycle([0.6, 0.6, 0.6])
+    sd.inject_fault(1)
+    clk.advance(0.005)
+    assert [s.fault for _, s in bus.cycle([0.6] * 3)] == [False, True, False]
+    sd.clear_fault_injection(1)
+    bus.control(enable=False, fault_reset=True)  # the edge: reset
+    clk.advance(0.005)
+    assert not any(s.fault for _, s in bus.cycle([0.6] * 3))
+    sd.inject_fault(1)  # a new fault while the bit stays high
+    clk.advance(0.005)
+    bus.cycle([0.6] * 3)
+    sd.clear_fault_injection(1)
+    bus.control(enable=False, fault_reset=True)  # still high: no edge, no reset
+    for _ in range(3):
+        clk.advance(0.005)
+        st = bus.cycle([0.6] * 3)
+    assert st[1][1].fault and st[1][1].fault_code == "INJECTED"
+    bus.control(enable=False)  # low ...
+    clk.advance(0.005)
+    bus.cycle([0.6] * 3)
+    bus.control(enable=False, fault_reset=True)  # ... and high again: the edge resets it
+    clk.advance(0.005)
+    assert not any(s.fault for _, s in bus.cycle([0.6] * 3))

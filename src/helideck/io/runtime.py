@@ -697,6 +697,14 @@ class Runtime:
         pose = fk.pose[0] if fk.status[0] == 0 else self.kin.home().pose
         return np.array([pose[2], pose[3], pose[4]])
 
+    def clock_source(self) -> dict:
+        """What stamps the recording (C4): the loop's clock for ``t_mono`` and the channels' log time (the
+        MRU's samples at their receive tick); the wall clock only for the events' ``t_wall``."""
+        return {"loop": type(self.clk).__name__,
+                "t_mono": "time.monotonic" if isinstance(self.clk, (RealClock, _FnClock)) and
+                self.clk.now is time.monotonic else "virtual" if isinstance(self.clk, VirtualClock) else "callable",
+                "t_wall": "time.time", "mru_time": "receive tick (the formats carry no time)"}
+
     def info(self) -> dict:
         """What a console needs once: the geometry, the set-point's ranges, the rate."""
         return {"geometry": self._geometry, "limits": dict(self.setpoint_ranges), "rate_hz": self.cfg.runtime.rate_hz,
@@ -751,9 +759,9 @@ class Runtime:
                 from helideck.io.provenance import provenance
                 from helideck.io.recorder import Recorder
 
-                rec = Recorder(cfg.record.folder, segment_s=cfg.record.segment_s,
+                rec = Recorder(cfg.record.folder, segment_s=cfg.record.segment_s, clock=self.clock,
                                info=provenance({"config": cfg.to_dict(), "origin": cfg.origin,
-                                                "scenario": cfg.scenario.to_dict()}))
+                                                "scenario": cfg.scenario.to_dict(), "clock": self.clock_source()}))
             else:
                 rec = _NullRecorder()
             port = _ControlPort(cfg.runtime.control_port, key) if key is not None else None
