@@ -124,6 +124,7 @@ def test_wall_clock_jump_changes_nothing(tmp_path, monkeypatch):
     ({"mru": {"source": "host:99999"}}, "mru.source = 'host:99999' is invalid"),
     ({"mru": {"max_per_tick": 0}}, "mru.max_per_tick = 0 is invalid"),
     ({"mru": {"format": "km-binary"}}, "mru.format = 'km-binary' is invalid"),
+    ({"runtime": {"max_overruns": 3}}, "runtime.max_overruns = 3 is invalid: must be > drives.max_missed = 3"),
     ({"mru": {"degraded_loss": 0.6}}, "mru.degraded_loss = 0.6 is invalid: must be < mru.max_loss"),
 ])
 def test_invalid_configs_are_refused_before_anything_starts(tmp_path, over, match):

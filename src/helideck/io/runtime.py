@@ -227,6 +227,12 @@ def runtime_config_from_mapping(data: dict, origin: str = "<mapping>") -> Runtim
         raise ConfigError("drives.max_missed", d.max_missed, f"<= {max(1, int((d.watchdog_ms - 1e-9) // max(period_ms, d.timeout_ms)))} "
                           f"(max_missed x max(period {period_ms:.4g} ms, timeout {d.timeout_ms:g} ms) = {lost_ms:.4g} ms "
                           f"must be < drives.watchdog_ms = {d.watchdog_ms} ms)", detail=origin)
+    if d.timeout_ms >= period_ms and r.max_overruns <= d.max_missed:
+        # each unanswered exchange holds its tick for the whole timeout, an overrun: a loop watchdog that
+        # trips within the missed-exchange allowance would make the allowance meaningless
+        raise ConfigError("runtime.max_overruns", r.max_overruns, f"> drives.max_missed = {d.max_missed} (a drive "
+                          f"timeout of {d.timeout_ms:g} ms >= the {period_ms:.4g} ms period makes every missed exchange "
+                          "an overrun)", detail=origin)
     if r.max_tick_ms is not None and r.max_tick_ms >= d.watchdog_ms:
         raise ConfigError("runtime.max_tick_ms", r.max_tick_ms, f"< drives.watchdog_ms ({d.watchdog_ms} ms)", detail=origin)
     if r.max_tick_ms is not None and r.max_tick_ms <= period_ms:
