@@ -996,7 +996,8 @@ class NonFiniteAccepted(AssertionError):
 
 def ref_client_message(data, max_bytes: int, allow_constants: bool):
     """What parse_client_message must return (the object), or _REJECT: text or bytes of at most ``max_bytes``
-    (characters and UTF-8 bytes), UTF-8, JSON (NaN/Infinity only if ``allow_constants``), nested at most
+    (characters and UTF-8 bytes), UTF-8, JSON (non-finite numbers, NaN, Infinity or 1e400, only if
+    ``allow_constants``), nested at most
     MAX_DEPTH deep, an object."""
     if isinstance(data, str):
         if len(data) > max_bytes:
@@ -1021,6 +1022,8 @@ def ref_client_message(data, max_bytes: int, allow_constants: bool):
         obj = json.loads(text, parse_constant=float if allow_constants else _reject_constant)
     except ValueError:
         return _REJECT
+    if not allow_constants and not all(math.isfinite(x) for x in _floats(obj)):
+        return _REJECT  # a literal beyond the float range (1e400) is a non-finite number too
     return obj if isinstance(obj, dict) else _REJECT
 
 
@@ -1112,6 +1115,10 @@ def read_segment_bytes(data: bytes):
 _MCAP_MAGIC = b"\x89MCAP0\r\n"
 
 
+def _printable(s: str) -> str:
+    return "".join(c if c.isprintable() else "?" for c in s)
+
+
 def write_segment(t: "_Take") -> tuple[bytes, list, list[int]]:
     """A segment as the Recorder writes one (Writer settings, schema JSON, channel metadata, one chunk per
     flush), from fuzz draws: compression, 1-3 channels (names and fields from the input), 1-3 chunks of
@@ -1127,8 +1134,9 @@ def write_segment(t: "_Take") -> tuple[bytes, list, list[int]]:
     w.start(profile="", library="helideck-recorder (fuzz)")
     chans = []
     for k in range(t.int(1, 3)):
-        name = t.bytes(t.int(0, 6)).decode("utf-8", "replace") or f"ch{k}"
-        fields = tuple(dict.fromkeys(t.bytes(1).decode("latin-1") + str(j) for j in range(t.int(1, 3))))
+        # names as Recorder.add_channel takes them: printable (a control character becomes "?")
+        name = _printable(t.bytes(t.int(0, 6)).decode("utf-8", "replace")) or f"ch{k}"
+        fields = tuple(dict.fromkeys(_printable(t.bytes(1).decode("latin-1")) + str(j) for j in range(t.int(1, 3))))
         sid = w.register_schema(name=f"helideck.{name}", encoding=MESSAGE_ENCODING, data=_schema_json(name, fields))
         cid = w.register_channel(topic=name, message_encoding=MESSAGE_ENCODING, schema_id=sid,
                                  metadata={"fields": ",".join(fields)})
@@ -1253,19 +1261,9 @@ MAX_LEN = {"control": 4096, "console_ws": 4200, "mcap": 8192}  #: -max_len of th
 #: unexpected pass (then remove the entry and rename the file ``crash-...``). With
 #: ``HELIDECK_FUZZ_TOLERATE_OPEN=1`` (tools/fuzz_all.py sets it; ``--strict`` does not) a campaign goes on
 #: past an input that matches one, reporting each finding once, so it can find the others.
-OPEN_FINDINGS = {
-    "mcap-utf8-string": ("mcap", "open-mcap-invalid-utf8-string", UnicodeDecodeError,
-                         lambda e: isinstance(e, UnicodeDecodeError)),
-    "mcap-deep-schema-json": ("mcap", "open-mcap-deep-schema-json", RecursionError,
-                              lambda e: isinstance(e, RecursionError)),
-    "mcap-schema-int-digits": ("mcap", "open-mcap-schema-int-digits", ValueError,
-                               lambda e: type(e) is ValueError and "integer string conversion" in str(e)),
-    "mcap-unchunked-message": ("mcap", "open-mcap-unchunked-message", ForgedBlock,
-                               lambda e: isinstance(e, ForgedBlock)),
-    "mcap-schema-field-names": ("mcap", "open-mcap-schema-field-not-a-name", BadFieldNames,
-                                lambda e: isinstance(e, BadFieldNames)),
-    "console-nonfinite-number": ("console_ws", "open-console-1e400-is-infinity", NonFiniteAccepted,
-                                 lambda e: isinstance(e, NonFiniteAccepted)),
+OPEN_FINDINGS: dict = {
+    # none open: the six found by these targets are fixed (docs/fuzzing.md, "Findings"); their reproducers are
+    # the corpus files crash-mcap-* and console_ws/crash-console-1e400-is-infinity
 }
 
 
@@ -1359,18 +1357,18 @@ def seed_corpus() -> dict[str, dict[str, bytes]]:
           "seed-rest-lease-client": b"\x00" + body({"client": "abcDEF123_-x"}),
           # finding 11: deep JSON on the console websocket (RecursionError in json before the fix), 4084 bytes
           "crash-finding11-deep-ws-json": b"\x04" + b'{"type":"auth","token":' + b"[" * 2030 + b"]" * 2030 + b"}",
-          "open-console-1e400-is-infinity": b"\x04" + b'{"type":"heartbeat","lease":1e400}'}
+          "crash-console-1e400-is-infinity": b"\x04" + b'{"type":"heartbeat","lease":1e400}'}
     seg = _recorder_segment()
     mcap = {"seed-recorder-segment": seg,
             "seed-recorder-segment-torn": seg[:len(seg) // 2],
             "seed-written-zstd-whole": b"\x00\x00" + bytes(range(64)),
             "seed-written-lz4-cut": b"\x01" + b"\x02\x00\x00\x03\x00" + bytes(range(7, 200, 3)),
             "seed-written-flip": b"\x02\x01\x10\x00\x00" + bytes(range(1, 120)),
-            "open-mcap-invalid-utf8-string": _segment_with_schema(b'{"fields":["a"]}', header_library=b"\xc3("),
-            "open-mcap-deep-schema-json": _segment_with_schema(b"[" * 1500),
-            "open-mcap-schema-int-digits": _segment_with_schema(b'{"fields":' + b"1" * 4400 + b"}"),
-            "open-mcap-schema-field-not-a-name": _segment_with_schema(b'{"fields":[{}]}'),
-            "open-mcap-unchunked-message": base64.b64decode(_FORGED_B64)}
+            "crash-mcap-invalid-utf8-string": _segment_with_schema(b'{"fields":["a"]}', header_library=b"\xc3("),
+            "crash-mcap-deep-schema-json": _segment_with_schema(b"[" * 1500),
+            "crash-mcap-schema-int-digits": _segment_with_schema(b'{"fields":' + b"1" * 4400 + b"}"),
+            "crash-mcap-schema-field-not-a-name": _segment_with_schema(b'{"fields":[{}]}'),
+            "crash-mcap-unchunked-message": base64.b64decode(_FORGED_B64)}
     return {
         "tss1": {"seed-novatel-frame": b"\x00" + _NOVATEL, "seed-built-frame": b"\x01" + bytes(range(27)),
                  "seed-stream": b"\x03" + bytes(range(40))},

@@ -694,6 +694,75 @@ def test_open_findings_are_still_open(finding, request):
         raise
 
 
+#: The findings of the issue-15 targets that are fixed (docs/fuzzing.md, "Findings"): name -> (target, the
+#: reproducer in the corpus, once ``open-...``). Each must now be refused by the parser's own exception.
+FIXED_FINDINGS = {
+    "mcap-utf8-string": ("mcap", "crash-mcap-invalid-utf8-string"),
+    "mcap-deep-schema-json": ("mcap", "crash-mcap-deep-schema-json"),
+    "mcap-schema-int-digits": ("mcap", "crash-mcap-schema-int-digits"),
+    "mcap-schema-field-names": ("mcap", "crash-mcap-schema-field-not-a-name"),
+    "mcap-unchunked-message": ("mcap", "crash-mcap-unchunked-message"),
+    "console-nonfinite-number": ("console_ws", "crash-console-1e400-is-infinity"),
+}
+
+
+def test_open_findings_and_their_files_match():
+    """Every ``open-*`` corpus file is an open finding's reproducer and every open finding has its file; the
+    fixed findings' reproducers are ``crash-*`` files and no longer open."""
+    on_disk = {(p.parent.name, p.name) for p in CORPUS.glob("*/open-*")}
+    assert on_disk == _OPEN_FILES, (on_disk, _OPEN_FILES)
+    for finding, (target, name) in FIXED_FINDINGS.items():
+        assert (CORPUS / target / name).is_file() and finding not in ft.OPEN_FINDINGS, finding
+        assert not (CORPUS / target / name.replace("crash-", "open-", 1)).exists(), finding
+
+
+@pytest.mark.parametrize("finding", sorted(FIXED_FINDINGS))
+def test_fixed_findings_are_refused_by_the_parsers_own_error(finding):
+    """The reproducer of each fixed finding goes through its target without a crash, and the parser refuses it
+    with its own exception: LogCorruptError from the recorder's segment reader (and open_recording's), a
+    ParameterError from parse_client_message. Before the fixes: UnicodeDecodeError, RecursionError, ValueError,
+    a forged block read as valid, field names that broke open_recording, and inf for 1e400."""
+    from helideck.io.recorder import LogCorruptError
+
+    target, name = FIXED_FINDINGS[finding]
+    data = (CORPUS / target / name).read_bytes()
+    ft.TARGETS[target](data)  # no exception: the target's invariants hold
+    if target == "mcap":
+        with pytest.raises(LogCorruptError):
+            ft.read_segment_bytes(ft.mcap_case(data)[1])
+    else:
+        msg, max_bytes, allow = ft.console_input(data)
+        assert not allow
+        with pytest.raises(ParameterError):
+            ft.parse_client_message(msg, max_bytes=max_bytes, allow_constants=allow)
+
+
+@pytest.mark.parametrize("text", ['{"lease":1e400}', '{"a":-1e400}', '{"a":[1,{"b":1E+309}]}', '{"a":1.8e308}',
+                                  '{"a":123456789e301}', '{"a":NaN}', '{"a":-Infinity}'])
+def test_console_refuses_non_finite_numbers_without_constants(text):
+    """Finding console-nonfinite-number: with allow_constants=False (the websocket) parse_client_message
+    returned inf for a literal beyond the float range (1e400), against its docstring; now ParameterError, as
+    for NaN and Infinity. With allow_constants (REST bodies) it gives the float, for the schema to refuse."""
+    from helideck.io.console import parse_client_message
+
+    for data in (text, text.encode()):
+        with pytest.raises(ParameterError, match="UTF-8 JSON"):
+            parse_client_message(data, allow_constants=False)
+        assert not all(math.isfinite(x) for x in ft._floats(parse_client_message(data, allow_constants=True)))
+    assert ft.check_client_message(text, allow_constants=False) is None  # the reference refuses it too
+
+
+def test_console_keeps_finite_extremes_without_constants():
+    """The largest and smallest finite floats, -0.0 and an underflow to 0.0 (1e-400, finite) still parse."""
+    from helideck.io.console import parse_client_message
+
+    m = parse_client_message('{"a":1.7976931348623157e308,"b":-1.7976931348623157e308,"c":5e-324,"d":-0.0,'
+                             '"e":1e-400,"f":12345678901234567890}', allow_constants=False)
+    assert m == {"a": 1.7976931348623157e308, "b": -1.7976931348623157e308, "c": 5e-324, "d": 0.0, "e": 0.0,
+                 "f": 12345678901234567890}
+    assert math.copysign(1.0, m["d"]) == -1.0
+
+
 def _exchange(port, tx, dg: bytes, *, answer: bool) -> tuple[list, list, dict | None]:
     """Send one datagram to a real port over loopback, poll until it is handled, answer as the runtime's
     loop does (a refusal with the field, value and rule; the state for an accepted command), and return

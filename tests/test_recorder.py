@@ -203,6 +203,273 @@ def test_torn_segment_recovers_a_prefix_and_damage_inside_raises(tmp_path):
 
 
 # ------------------------------------------------------------------------------------------------
+# damaged segments found by fuzzing (docs/fuzzing.md, "Findings"): the reader's LogCorruptError or a
+# torn tail, never another exception, never data that no CRC covers
+# ------------------------------------------------------------------------------------------------
+_MAGIC = b"\x89MCAP0\r\n"
+
+
+def _raw(opcode, body):
+    import struct
+
+    return struct.pack("<BQ", opcode, len(body)) + body
+
+
+def _rec_bytes(rec):
+    from mcap.data_stream import RecordBuilder
+
+    rb = RecordBuilder()
+    rec.write(rb)
+    return rb.end()
+
+
+def _header(library=b"test"):
+    import struct
+
+    return _raw(0x01, struct.pack("<I", 0) + struct.pack("<I", len(library)) + library)
+
+
+def _schema_rec(data, sid=1, encoding="helideck-f64rows"):
+    from mcap.records import Schema
+
+    return _rec_bytes(Schema(id=sid, name="s", encoding=encoding, data=data))
+
+
+def _channel_rec(cid=1, sid=1, topic="x"):
+    """A Channel record; ``topic`` may be bytes that are not UTF-8."""
+    import struct
+
+    topic = topic.encode() if isinstance(topic, str) else topic
+    enc = b"helideck-f64rows"
+    return _raw(0x04, struct.pack("<HHI", cid, sid, len(topic)) + topic + struct.pack("<I", len(enc)) + enc
+                + struct.pack("<I", 0))
+
+
+def _message_rec(rows, cid=1, log_time=0):
+    from mcap.records import Message
+
+    return _rec_bytes(Message(channel_id=cid, sequence=0, log_time=log_time, publish_time=0,
+                              data=np.asarray(rows, dtype="<f8").tobytes()))
+
+
+def _chunk(*records, crc=None):
+    """An uncompressed chunk of ``records`` (raw bytes) with its CRC (or ``crc``) and its message indexes."""
+    import struct
+    import zlib
+
+    from mcap.records import Chunk, MessageIndex
+
+    content = b"".join(records)
+    out = _rec_bytes(Chunk(compression="", data=content, message_start_time=0, message_end_time=0,
+                           uncompressed_crc=zlib.crc32(content) if crc is None else crc,
+                           uncompressed_size=len(content)))
+    index, pos = {}, 0
+    while pos < len(content):
+        (length,) = struct.unpack_from("<Q", content, pos + 1)
+        if content[pos] == 0x05:
+            cid, _, log_time = struct.unpack_from("<HIQ", content, pos + 9)
+            index.setdefault(cid, []).append((log_time, pos))
+        pos += 9 + length
+    return out + b"".join(_rec_bytes(MessageIndex(cid, recs)) for cid, recs in index.items())
+
+
+def _segment(*records, footer=True, library=b"test"):
+    """Magic, a header, ``records`` (raw bytes) and, with ``footer``, DataEnd, footer and magic."""
+    from mcap.records import DataEnd, Footer
+
+    tail = _rec_bytes(DataEnd(0)) + _rec_bytes(Footer(0, 0, 0)) + _MAGIC if footer else b""
+    return _MAGIC + _header(library) + b"".join(records) + tail
+
+
+_GOOD_SCHEMA = json.dumps({"fields": ["roll"]}).encode()
+
+
+def _good_chunk(t=1.0):
+    return _chunk(_schema_rec(_GOOD_SCHEMA), _channel_rec(), _message_rec([[t, 0.5]]))
+
+
+@pytest.fixture
+def one_segment(tmp_path):
+    """A recording (info.json, event log) by the Recorder, and a function that replaces its one segment
+    file with given bytes and opens the recording."""
+    folder = tmp_path / "rec"
+    with Recorder(folder, stats_s=1000.0) as rec:
+        rec.add_channel("mru", ["roll"])
+        rec.record("mru", 1.0, [0.1])
+    (seg,) = (folder / "telemetry").iterdir()
+
+    def read(data):
+        seg.write_bytes(data)
+        return open_recording(folder)
+
+    read.seg = seg
+    return read
+
+
+def test_reader_good_hand_made_segment_reads(one_segment):
+    """The hand-made segments of the tests below are read as the Recorder's are when nothing is wrong."""
+    r = one_segment(_segment(_good_chunk(1.0), _chunk(_message_rec([[2.0, 0.25], [3.0, 0.75]]))))
+    assert r.channels["x"]["t"].tolist() == [1.0, 2.0, 3.0] and r.channels["x"]["roll"].tolist() == [0.5, 0.25, 0.75]
+    assert r.recovered == [] and r.fields["x"] == ("roll",)
+
+
+def test_reader_strings_not_utf8_are_damage_not_unicode_errors(one_segment):
+    """Finding mcap-utf8-string: a string field of mcap's records (header library, chunk compression, channel
+    topic, ...) that is not UTF-8 raised UnicodeDecodeError out of open_recording. Damage before the end is
+    LogCorruptError; as the file's last record (a crash's tail), a torn tail."""
+    import struct
+
+    with pytest.raises(LogCorruptError, match="HEADER record at byte 8 does not parse .UnicodeDecodeError"):
+        one_segment(_segment(_good_chunk(), library=b"\xc3("))
+    with pytest.raises(LogCorruptError, match="CHUNK record .* does not parse .UnicodeDecodeError"):
+        # the chunk's compression field
+        chunk = bytearray(_good_chunk())
+        comp_at = 9 + 8 + 8 + 8 + 4  # opcode+length, start, end, size, crc: then the compression's length
+        assert struct.unpack_from("<I", chunk, comp_at)[0] == 0
+        chunk[comp_at:comp_at + 4] = struct.pack("<I", 1)
+        chunk[comp_at + 4:comp_at + 4] = b"\xff"
+        chunk[1:9] = struct.pack("<Q", struct.unpack_from("<Q", chunk, 1)[0] + 1)
+        one_segment(_segment(bytes(chunk)))
+    with pytest.raises(LogCorruptError, match="CHUNK record .*UnicodeDecodeError"):
+        # a channel topic inside a chunk whose CRC is right: the chunk does not parse, records follow it
+        one_segment(_segment(_chunk(_schema_rec(_GOOD_SCHEMA), _channel_rec(topic=b"\xc3("),
+                                    _message_rec([[1.0, 2.0]]))))
+    # the last record of a file without footer: a torn tail, the chunks before it kept
+    r = one_segment(_segment(_good_chunk(), _chunk(_schema_rec(_GOOD_SCHEMA, sid=2),
+                                                   _channel_rec(cid=2, sid=2, topic=b"\xff"),
+                                                   _message_rec([[5.0, 1.0]], cid=2)), footer=False))
+    assert r.channels["x"]["t"].tolist() == [1.0] and "damaged" in r.recovered[0], r.recovered
+    r = one_segment(_MAGIC + _header(b"\xc3("))
+    assert r.channels == {} and "damaged" in r.recovered[0] and "UnicodeDecodeError" in r.recovered[0]
+
+
+@pytest.mark.parametrize("schema, why", [
+    (b"[" * 1500, "nested"),  # finding mcap-deep-schema-json: RecursionError before
+    (b'{"fields":["a"],"x":' + b"[" * 5000 + b"]" * 5000 + b"}", "nested"),
+    (b'{"fields":' + b"1" * 4400 + b"}", "not JSON"),  # finding mcap-schema-int-digits: ValueError before
+    (b'{"fields":["a"],"n":' + b"9" * 5000 + b"}", "not JSON"),
+])
+def test_reader_refuses_schema_json_it_cannot_parse_safely(one_segment, schema, why):
+    """Findings mcap-deep-schema-json and mcap-schema-int-digits: a schema's JSON nested deeper than the
+    reader allows (checked before parsing, no recursion) or holding an integer beyond the interpreter's digit
+    limit is LogCorruptError, not RecursionError or a plain ValueError."""
+    with pytest.raises(LogCorruptError, match="telemetry schema .*" + why):
+        one_segment(_segment(_chunk(_schema_rec(schema), _channel_rec(), _message_rec([[1.0, 2.0]]))))
+
+
+_BAD_FIELDS = [[{}], ["t"], ["session"], ["roll", "t"], ["a", "a"], [], [1], [""], [None], ["a\nb"], ["\x00"],
+               ["x" * 129], "roll", {"roll": 1}, None]
+
+
+@pytest.mark.parametrize("fields", _BAD_FIELDS, ids=repr)
+def test_reader_refuses_schema_fields_the_recorder_cannot_write(one_segment, tmp_path, fields):
+    """Finding mcap-schema-field-names: the schema's ``fields`` were taken as they are ([{}] made
+    open_recording raise TypeError, ["t"] replaced the time column). Now: a list of unique non-empty printable
+    names of at most 128 characters, none of them 't' or 'session' (the reader's own columns); otherwise
+    LogCorruptError. add_channel refuses the same names, so the Recorder never writes such a file."""
+    schema = json.dumps({"fields": fields} if fields is not None else {"columns": ["t"]}).encode()
+    width = len(fields) if isinstance(fields, list) else 1
+    with pytest.raises(LogCorruptError, match="telemetry schema"):
+        one_segment(_segment(_chunk(_schema_rec(schema), _channel_rec(), _message_rec([[1.0] * (1 + width)]))))
+    if isinstance(fields, list):
+        with Recorder(tmp_path / "w") as rec, pytest.raises(ParameterError, match="fields of deck"):
+            rec.add_channel("deck", fields)
+
+
+def test_reader_and_recorder_agree_on_names(one_segment, tmp_path):
+    """The longest and least usual names the Recorder takes read back as written; one past the bound is refused
+    by both."""
+    long_name, odd = "f" * recorder_mod.MAX_NAME_CHARS, "roll rate [rad/s], ψ"
+    with Recorder(tmp_path / "names") as rec:
+        rec.add_channel("c" * recorder_mod.MAX_NAME_CHARS, [long_name, odd])
+        rec.record("c" * recorder_mod.MAX_NAME_CHARS, 1.0, [1.0, 2.0])
+        for bad_name in ("c" * (recorder_mod.MAX_NAME_CHARS + 1), "a\tb", "", "_x"):
+            with pytest.raises(ParameterError, match="channel"):
+                rec.add_channel(bad_name, ["a"])
+    r = open_recording(tmp_path / "names")
+    assert r.fields["c" * recorder_mod.MAX_NAME_CHARS] == (long_name, odd)
+    with pytest.raises(LogCorruptError, match="telemetry channel"):  # a topic the Recorder would refuse
+        one_segment(_segment(_chunk(_schema_rec(_GOOD_SCHEMA), _channel_rec(topic="a\x00"), _message_rec([[1.0, 2.0]]))))
+
+
+def test_reader_never_returns_a_message_outside_a_chunk(one_segment):
+    """Finding mcap-unchunked-message: the reader took Message records outside any chunk, which the Recorder
+    never writes and no CRC covers (one flipped opcode bit, a MessageIndex's 0x07 turned 0x05, read its bytes
+    as a valid block). Such a record is damage: LogCorruptError before the end, a torn tail at it."""
+    loose = _message_rec([[9.0, 9.0]])
+    with pytest.raises(LogCorruptError, match="outside any chunk"):
+        one_segment(_segment(_good_chunk(), loose, _chunk(_message_rec([[2.0, 0.5]]))))
+    with pytest.raises(LogCorruptError, match="outside any chunk"):
+        one_segment(_segment(_good_chunk(), loose))  # a finished file: the footer follows it
+    r = one_segment(_segment(_good_chunk(), loose, footer=False))  # the last record of a crashed file
+    assert r.channels["x"]["t"].tolist() == [1.0] and "outside any chunk" in r.recovered[0], r.recovered
+    # a Schema or Channel outside a chunk may not redefine what the chunks' messages mean
+    with pytest.raises(LogCorruptError, match="CHANNEL"):
+        one_segment(_segment(_good_chunk(), _channel_rec(cid=1, sid=1, topic="y"), _chunk(_message_rec([[2.0, 0.5]]))))
+
+
+def test_reader_checks_every_chunk_crc_even_a_stored_zero(one_segment):
+    """mcap skips the CRC check of a chunk whose stored CRC is 0: the reader does not (a CRC of 0 is then
+    only right for content whose CRC-32 is 0)."""
+    with pytest.raises(LogCorruptError, match="CRC"):
+        one_segment(_segment(_chunk(_schema_rec(_GOOD_SCHEMA), _channel_rec(), _message_rec([[1.0, 2.0]]), crc=0)))
+
+
+def test_reader_any_flipped_bit_of_a_finished_segment_raises_or_changes_nothing(tmp_path):
+    """A finished segment of the Recorder (several chunks) with one bit flipped, at every bit of every record's
+    opcode and length and at 1500 other bits (seeded): the reader returns every block as written or raises
+    LogCorruptError, nothing else; in particular no chunk is lost silently (a chunk's opcode turned into a
+    MessageIndex's, or into an unknown one, used to be skipped) and no block is forged."""
+    import struct
+
+    folder = tmp_path / "rec"
+    with Recorder(folder, flush_s=0.02, stats_s=0.05) as rec:
+        rec.add_channel("deck", DECK)
+        t0 = time.perf_counter()
+        for i in range(200):  # 0.2 s: about 8 chunks of 20 ms
+            rec.record("deck", i * 1e-3, [i, -i, 0.5 * i])
+            _pace(t0, i + 1)
+    (seg,) = (folder / "telemetry").iterdir()
+    data = seg.read_bytes()
+    whole = recorder_mod._read_segment(seg)
+    assert whole.complete and len(whole.blocks) >= 4
+
+    def same(seg_data):
+        return len(seg_data.blocks) == len(whole.blocks) and all(
+            a[0] == b[0] and a[1] == b[1] and a[2].tobytes() == b[2].tobytes() for a, b in zip(seg_data.blocks, whole.blocks))
+
+    starts, pos = [], 8
+    while pos < len(data) - 8:
+        starts.append(pos)
+        pos += 9 + struct.unpack_from("<Q", data, pos + 1)[0]
+    assert pos == len(data) - 8 and sum(data[s] == 0x06 for s in starts) >= 3
+    rng = random.Random(15)
+    bits = [8 * (s + k) + b for s in starts for k in range(9) for b in range(8)]
+    bits += rng.sample(range(8 * len(data)), 1500)
+    class Flipped:  # what _read_segment uses of its path, without a file per flip
+        name = seg.name
+
+        def __init__(self, bit):
+            self.bytes = bytearray(data)
+            self.bytes[bit // 8] ^= 1 << (bit % 8)
+
+        def read_bytes(self):
+            return bytes(self.bytes)
+
+    outcomes = {"raised": 0, "same": 0}
+    for bit in bits:
+        try:
+            got = recorder_mod._read_segment(Flipped(bit))
+        except LogCorruptError:
+            outcomes["raised"] += 1
+            continue
+        assert same(got), (bit, got.note, len(got.blocks), len(whole.blocks))
+        outcomes["same"] += 1
+    print(f"{len(bits)} flipped bits: {outcomes}")
+    assert outcomes["raised"] > 0.5 * len(bits), outcomes
+
+
+# ------------------------------------------------------------------------------------------------
 # kill -9
 # ------------------------------------------------------------------------------------------------
 _CHILD = r"""

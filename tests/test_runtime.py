@@ -33,7 +33,12 @@ def test_rotation_helpers_match_the_library():
         assert np.allclose(_rpy(_rot(*a)), matrix_to_rpy(rpy_to_matrix(*a)), atol=1e-12)
 
 
-RT = {"rate_hz": 100.0}  # the real-time tests' rate: what this 2-core machine class holds with its peers beside
+# The real-time tests' rate and loop watchdog: what this 2-core machine class holds with real peers beside
+# (a Modbus exchange waits on the peer's wake-up, p99 ~3 ms on this VM, three a tick). The loop watchdog is
+# sized as for the console's live simulation (0.5 s of consecutive late ticks): these tests are about the
+# link and the clock; the watchdog's own boundaries are tested in lockstep, and on the real path by
+# test_slow_drive_responses_overrun_and_the_loop_watchdog_stops.
+RT = {"rate_hz": 100.0, "max_overruns": 50}
 
 
 def test_drive_server_killed_is_comm_lost_and_the_drives_stop(tmp_path):
@@ -194,7 +199,7 @@ def test_runtime_over_serial_mru_and_the_la23_board(tmp_path):
     dev = board.start()
     master, slave = os.openpty()
     cfg = runtime_config_from_mapping(config(
-        tmp_path, runtime={"rate_hz": 50.0, "scenario": "lab-prototype", "fade_s": 1.0},
+        tmp_path, runtime={"rate_hz": 50.0, "scenario": "lab-prototype", "fade_s": 1.0, "max_overruns": 25},
         mru={"url": f"serial://{os.ttyname(slave)}?baud=19200"},
         drives={"url": f"ascii://{dev}", "watchdog_ms": 200, "timeout_ms": 50.0}))
     rt = Runtime(cfg)

@@ -50,7 +50,10 @@ def _runtime_config(tmp_path, scenario, mru_port, drives_port, control_port, *, 
                     duration=0.0, folder="rec", rate_hz=200.0) -> Path:
     cfg = {"runtime": {"rate_hz": rate_hz, "scenario": str(scenario), "commands": list(commands),
                        "control_port": control_port, "duration_s": duration,
-                       "control_key_file": str(tmp_path / "control.key")},
+                       "control_key_file": str(tmp_path / "control.key"),
+                       # three processes on 2 cores: the loop watchdog sized as the console's live simulation
+                       # sizes it (0.5 s of consecutive late ticks); its boundaries are tested in lockstep
+                       "max_overruns": int(round(0.5 * rate_hz))},
            "mru": {"url": f"udp://127.0.0.1:{mru_port}"},
            "drives": {"url": f"modbus://127.0.0.1:{drives_port}", "watchdog_ms": 100, "timeout_ms": 20.0},
            "record": {"folder": str(tmp_path / folder)}}

@@ -75,9 +75,11 @@ def _cfg_err(message: str) -> ConfigError:
 def parse_client_message(data: Any, *, max_bytes: int = MAX_BODY, allow_constants: bool = False) -> dict:
     """A client's JSON object (a websocket message, a request body), or a :class:`ParameterError` (a
     ``ValueError``) and nothing else, whatever ``data`` is: over ``max_bytes``, not UTF-8, not JSON, a
-    NaN or Infinity (unless ``allow_constants``: a set-point's NaN is then refused by the schema, with
-    its field's name), nested deeper than :data:`MAX_DEPTH`, a number beyond the interpreter's digit
-    limit, or not an object. Pure and module-level: a fuzz target for everything a client sends."""
+    non-finite number (``NaN``, ``Infinity``, or a literal beyond the float range such as ``1e400``, which
+    Python's ``json`` reads as infinite) unless ``allow_constants`` (a set-point's NaN or infinity is then
+    refused by the schema, with its field's name), nested deeper than :data:`MAX_DEPTH`, a number beyond
+    the interpreter's digit limit, or not an object. Without ``allow_constants`` every float of the result
+    is finite. Pure and module-level: a fuzz target for everything a client sends."""
     if isinstance(data, str):
         if len(data) > max_bytes:
             raise ParameterError("message", f"<{len(data)} characters>", f"at most {max_bytes} bytes")
@@ -92,7 +94,16 @@ def parse_client_message(data: Any, *, max_bytes: int = MAX_BODY, allow_constant
     if len(raw) > max_bytes:
         raise ParameterError("message", f"<{len(raw)} bytes>", f"at most {max_bytes} bytes")
     try:
-        obj = json.loads(raw.decode("utf-8"), parse_constant=float if allow_constants else _no_constant)
+        if allow_constants:
+            obj = json.loads(raw.decode("utf-8"), parse_constant=float)
+        else:  # no NaN/Infinity, and no float literal that overflows to one (1e400)
+            def finite_float(text: str) -> float:
+                x = float(text)
+                if not math.isfinite(x):
+                    raise ValueError(f"{text[:40]} is beyond the float range")
+                return x
+
+            obj = json.loads(raw.decode("utf-8"), parse_constant=_no_constant, parse_float=finite_float)
     except (ValueError, RecursionError, UnicodeDecodeError, OverflowError, TypeError, MemoryError) as exc:
         raise ParameterError("message", type(exc).__name__, "UTF-8 JSON") from None
     _check_depth(obj)
@@ -731,7 +742,10 @@ class SimulateSource(RuntimeSource):
         self.config = {"runtime": {"rate_hz": float(rate_hz), "scenario": scenario,
                                    "commands": ["HOME"] if auto_home else [], "control_port": self.ports["control"],
                                    "control_key_file": str(self.key_file), "deadman_s": float(deadman_s),
-                                   "duration_s": self.duration_s + 10.0},
+                                   "duration_s": self.duration_s + 10.0,
+                                   # the loop watchdog sized like the drives' link below, for the same shared
+                                   # machine: 0.5 s of consecutive late ticks, or one tick of half the watchdog
+                                   "max_overruns": max(6, int(round(0.5 * float(rate_hz)))), "max_tick_ms": 500.0},
                        "mru": {"url": f"udp://127.0.0.1:{self.ports['mru']}"},
                        # a simulation on a shared machine (the browser beside it): a drive may miss a few
                        # exchanges before its link counts as lost; the simulated drives' watchdog stays on

@@ -86,6 +86,38 @@ _TELEMETRY = "telemetry"
 #: the recorder's own channel: its counters, one row per ``stats_s`` and one at close
 STATS_CHANNEL = "_recorder"
 STATS_FIELDS = ("records", "dropped", "queue", "write_errors", "events", "events_pending", "segments")
+#: The longest channel or field name the Recorder writes and the reader accepts, in characters
+MAX_NAME_CHARS = 128
+#: Column names the reader adds itself, so no field may have them: ``t`` (each channel's time column) and
+#: ``session`` (the export's session column)
+RESERVED_FIELDS = ("t", "session")
+
+
+def _name_problem(name: Any) -> str | None:
+    """None for a channel or field name the Recorder writes (a non-empty printable string of at most
+    :data:`MAX_NAME_CHARS` characters), else what it must be."""
+    if type(name) is not str or not name:
+        return "a non-empty string"
+    if len(name) > MAX_NAME_CHARS:
+        return f"at most {MAX_NAME_CHARS} characters long"
+    if not name.isprintable():
+        return "printable (no control characters)"
+    return None
+
+
+def _fields_problem(fields: tuple) -> str | None:
+    """None for a channel's field names as the Recorder writes them (and the reader accepts them): a
+    non-empty sequence of unique names (:func:`_name_problem`), none of :data:`RESERVED_FIELDS`; else what
+    they must be. Shared by :meth:`Recorder.add_channel` and the reader, so that nothing written is refused."""
+    if not fields:
+        return "a non-empty sequence of names"
+    for f in fields:
+        why = _name_problem(f)
+        if why:
+            return f"names that are each {why}"
+    if len(set(fields)) != len(fields) or any(f in RESERVED_FIELDS for f in fields):
+        return "unique names, none of them " + " or ".join(repr(r) for r in RESERVED_FIELDS)
+    return None
 
 
 # --------------------------------------------------------------------------------------------
@@ -353,14 +385,18 @@ class Recorder:
 
     # ---------------------------------------------------------------- the loop's side
     def add_channel(self, name: str, fields: Sequence[str]) -> None:
-        """Declare a telemetry channel and its field names (before its first :meth:`record`)."""
-        if not isinstance(name, str) or not name or name.startswith("_"):
-            raise ParameterError("channel", name, "a non-empty string not starting with '_'")
+        """Declare a telemetry channel and its field names (before its first :meth:`record`).
+
+        ``name``: a non-empty printable string of at most :data:`MAX_NAME_CHARS` characters, not starting
+        with ``_``; ``fields``: unique such names, none of :data:`RESERVED_FIELDS` (``t``, ``session``). The
+        reader refuses a file whose names break these rules, so the Recorder never writes one."""
+        if _name_problem(name) or name.startswith("_"):
+            raise ParameterError("channel", name, f"a non-empty printable string of at most {MAX_NAME_CHARS} "
+                                 "characters, not starting with '_'")
         fl = tuple(fields)
-        if not fl or not all(isinstance(f, str) and f for f in fl):
-            raise ParameterError(f"fields of {name}", fl, "a non-empty sequence of non-empty strings")
-        if len(set(fl)) != len(fl) or "t" in fl or "session" in fl:
-            raise ParameterError(f"fields of {name}", fl, "unique names, none of them 't' or 'session'")
+        why = _fields_problem(fl)
+        if why:  # the reader refuses what this refuses (see _read_segment)
+            raise ParameterError(f"fields of {name}", fl, why)
         old = self._chan.get(name)
         if old is not None:
             if old.fields != fl:
@@ -683,6 +719,11 @@ class _Torn(Exception):
     """The bytes end inside a record."""
 
 
+class _Bad(Exception):
+    """A whole record (its declared length lies inside the file) that is damaged: it does not parse, or
+    is of a kind the Recorder never writes where it stands, or (a chunk) fails its CRC."""
+
+
 class _StrictBytes:
     """A byte stream that raises on a short read, so a torn record is never parsed as a whole one
     (``mcap``'s ReadDataStream accepts a short read as long as it is not empty)."""
@@ -708,39 +749,188 @@ class _SegmentData:
     note: str = ""
 
 
+_MCAP_MAGIC = b"\x89MCAP0\r\n"
+#: Deepest JSON nesting of a schema the reader parses (the Recorder's is 2: an object holding lists)
+_SCHEMA_MAX_DEPTH = 4
+_JSON_TOKEN_RE = re.compile(r'"(?:[^"\\]|\\.)*"|[\[\]{}]', re.DOTALL)
+
+
+def _json_depth(text: str) -> int:
+    """Nesting depth of JSON ``text`` by a scan of its brackets outside string literals (no recursion)."""
+    depth = deepest = 0
+    for m in _JSON_TOKEN_RE.finditer(text):
+        c = m.group()
+        if c in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif c in "]}":
+            depth -= 1
+    return deepest
+
+
+def _schema_fields(data: bytes) -> tuple[str, ...]:
+    """The field names of a ``helideck-f64rows`` schema (its JSON document), or ValueError saying why not:
+    UTF-8, JSON of at most :data:`_SCHEMA_MAX_DEPTH` levels (checked before parsing: no recursion on the
+    file's data) within the interpreter's integer digit limit, an object whose ``fields`` the Recorder
+    could have written (:func:`_fields_problem`)."""
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise ValueError("not UTF-8") from None
+    if _json_depth(text) > _SCHEMA_MAX_DEPTH:
+        raise ValueError(f"JSON nested over {_SCHEMA_MAX_DEPTH} levels")
+    try:
+        doc = json.loads(text)
+    except (ValueError, RecursionError) as exc:  # JSONDecodeError, the int digit limit (a plain ValueError)
+        raise ValueError(f"not JSON ({type(exc).__name__})") from None
+    if not isinstance(doc, dict) or not isinstance(doc.get("fields"), list):
+        raise ValueError("not an object with a list 'fields'")
+    fields = tuple(doc["fields"])
+    why = _fields_problem(fields)
+    if why:
+        raise ValueError(f"its fields are not {why}")
+    return fields
+
+
 def _read_segment(path: Path) -> _SegmentData:
-    """Every whole chunk of one segment file; a torn tail is dropped, damage before the end raises."""
-    from mcap.exceptions import McapError
-    from mcap.records import Channel, Chunk, Footer, Message, MessageIndex, Schema
-    from mcap.stream_reader import StreamReader, breakup_chunk
+    """Every whole chunk of one segment file; a torn tail is dropped, damage before the end raises.
+
+    The file must be laid out as the Recorder writes it (``mcap``'s Writer, one chunk per flush): magic,
+    Header, then Chunks each followed by its MessageIndexes, DataEnd, the summary (Schema, Channel,
+    Statistics, ChunkIndex, SummaryOffset, ...), Footer, magic. Each record is parsed within its declared
+    length (and must fill it). Schemas, channels and messages are taken only from chunks whose CRC-32 (always
+    checked, even a stored 0) and size match: nothing returned comes from bytes no CRC covers. A
+    MessageIndex must describe the messages of the whole chunk before it; a summary Schema or Channel must
+    parse and agree with its chunks' definition. A record that fails any of this is *damaged*: the last
+    one of the file (nothing whole after it but its chunk's message indexes, or zeros) is a torn tail, as a
+    chunk cut short is; one with a whole record after it raises :class:`LogCorruptError`. Anything the
+    ``mcap`` parser raises on a record's bytes (``UnicodeDecodeError`` from a string field, ...) is such
+    damage, never an escape.
+    """
+    import zlib
+
+    from mcap.data_stream import ReadDataStream
+    from mcap.opcode import Opcode
+    from mcap.records import (
+        AttachmentIndex,
+        Channel,
+        Chunk,
+        ChunkIndex,
+        DataEnd,
+        Footer,
+        Header,
+        Message,
+        MessageIndex,
+        MetadataIndex,
+        Schema,
+        Statistics,
+        SummaryOffset,
+    )
 
     data = path.read_bytes()
     if len(data) < 8 or not data.strip(b"\0"):
         return _SegmentData([], False, "empty (created just before a crash)")
-    if not data.startswith(b"\x89MCAP0\r\n"):
+    if not data.startswith(_MCAP_MAGIC):
         raise LogCorruptError("telemetry segment", str(path), "an MCAP file", detail="bad magic")
-    stream = _StrictBytes(data)
-    reader = StreamReader(stream, emit_chunks=True, record_size_limit=len(data))
     schemas: dict[int, tuple[str, ...]] = {}
     channels: dict[int, tuple[str, tuple[str, ...]]] = {}
     blocks: list[tuple[str, tuple[str, ...], np.ndarray]] = []
-    bad_at: int | None = None  # end offset of a chunk that failed its CRC
-    complete = False
-    note = ""
+    summary_parsers = {Opcode.STATISTICS: Statistics.read, Opcode.CHUNK_INDEX: ChunkIndex.read,
+                       Opcode.ATTACHMENT_INDEX: AttachmentIndex.read, Opcode.METADATA_INDEX: MetadataIndex.read,
+                       Opcode.SUMMARY_OFFSET: SummaryOffset.read}
+
+    def parse(read: Callable, body: bytes, *args: Any) -> Any:
+        """One record from exactly its body; anything the parser raises (a string that is not UTF-8, a
+        field past the record's end, ...) or bytes left over make it damaged."""
+        s = _StrictBytes(body)
+        try:
+            rec = read(ReadDataStream(s), *args)
+        except Exception as exc:  # noqa: BLE001 - the mcap parser on damaged bytes: UnicodeDecodeError, ...
+            raise _Bad(f"does not parse ({type(exc).__name__})") from None
+        if s.pos != len(body):
+            raise _Bad(f"{len(body) - s.pos} bytes past its fields")
+        return rec
+
+    def split(buf: bytes, pos: int) -> tuple[int, int, bytes]:
+        """``(opcode, end, body)`` of the record at ``pos``; _Torn if it ends past ``buf``."""
+        if len(buf) - pos < 9:
+            raise _Torn()
+        opcode, length = buf[pos], int.from_bytes(buf[pos + 1:pos + 9], "little")
+        if length > len(buf) - pos - 9:
+            raise _Torn()
+        return opcode, pos + 9 + length, buf[pos + 9:pos + 9 + length]
+
+    def decompress(chunk: Any) -> bytes:
+        try:
+            if chunk.compression == "zstd":
+                import zstandard
+
+                content = zstandard.decompress(chunk.data, chunk.uncompressed_size)
+            elif chunk.compression == "lz4":
+                import lz4.frame
+
+                content = lz4.frame.decompress(chunk.data)
+            elif chunk.compression == "":
+                content = chunk.data
+            else:
+                raise _Bad(f"fails its CRC check (unknown compression {chunk.compression[:20]!r})")
+        except _Bad:
+            raise
+        except Exception as exc:  # noqa: BLE001 - zstd, lz4, MemoryError (a huge uncompressed_size): damaged
+            raise _Bad(f"fails its CRC check (its content does not decompress: {type(exc).__name__})") from None
+        if len(content) != chunk.uncompressed_size:
+            raise _Bad(f"fails its CRC check ({len(content)} bytes uncompressed, not {chunk.uncompressed_size})")
+        if zlib.crc32(content) != chunk.uncompressed_crc:
+            raise _Bad("fails its CRC")
+        return content
+
+    def chunk_records(content: bytes) -> tuple[list, dict[int, list[tuple[int, int]]]]:
+        """The Schema, Channel and Message records of a chunk's (CRC-checked) content, and its message
+        index (per channel: log time and offset of each message); _Bad if it is not what the Writer puts
+        in a chunk."""
+        out, index, pos = [], {}, 0
+        while pos < len(content):
+            try:
+                opcode, end, body = split(content, pos)
+            except _Torn:
+                raise _Bad(f"its record at byte {pos} of its content ends past the content") from None
+            if opcode == Opcode.SCHEMA:
+                out.append(parse(Schema.read, body))
+            elif opcode == Opcode.CHANNEL:
+                out.append(parse(Channel.read, body))
+            elif opcode == Opcode.MESSAGE:
+                msg = parse(Message.read, body, len(body))
+                index.setdefault(msg.channel_id, []).append((msg.log_time, pos))
+                out.append(msg)
+            else:
+                raise _Bad(f"holds a record of opcode {opcode:#04x}, which the Recorder never writes in a chunk")
+            pos = end
+        return out, index
 
     def take(rec: Any) -> None:
+        """A record of a whole chunk: define a schema or channel, or decode a message into a block."""
         if isinstance(rec, Schema):
             try:
-                doc = json.loads(rec.data.decode("utf-8"))
-                schemas[rec.id] = tuple(doc["fields"])
-            except (UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError):
-                raise LogCorruptError("telemetry schema", rec.name, "a helideck-f64rows JSON schema",
-                                      detail=str(path)) from None
+                if rec.encoding != MESSAGE_ENCODING:
+                    raise ValueError(f"encoding {rec.encoding[:40]!r}")
+                fl = _schema_fields(rec.data)
+            except ValueError as exc:
+                raise LogCorruptError("telemetry schema", rec.name[:80], "a helideck-f64rows JSON schema",
+                                      detail=f"{exc}; {path}") from None
+            if schemas.setdefault(rec.id, fl) != fl:
+                raise LogCorruptError("telemetry schema", rec.name[:80], f"the fields of schema {rec.id} as first "
+                                      "defined in the file", detail=str(path))
         elif isinstance(rec, Channel):
             if rec.message_encoding != MESSAGE_ENCODING or rec.schema_id not in schemas:
-                raise LogCorruptError("telemetry channel", rec.topic, f"encoding {MESSAGE_ENCODING} with its schema",
+                raise LogCorruptError("telemetry channel", rec.topic[:80], f"encoding {MESSAGE_ENCODING} with its schema",
                                       detail=str(path))
-            channels[rec.id] = (rec.topic, schemas[rec.schema_id])
+            why = _name_problem(rec.topic)
+            if why:
+                raise LogCorruptError("telemetry channel", rec.topic[:80], f"a name that is {why}", detail=str(path))
+            ch = (rec.topic, schemas[rec.schema_id])
+            if channels.setdefault(rec.id, ch) != ch:
+                raise LogCorruptError("telemetry channel", rec.topic[:80], f"channel {rec.id} as first defined in "
+                                      "the file", detail=str(path))
         elif isinstance(rec, Message):
             if rec.channel_id not in channels:
                 raise LogCorruptError("telemetry message", rec.channel_id, "on a declared channel", detail=str(path))
@@ -751,31 +941,113 @@ def _read_segment(path: Path) -> _SegmentData:
                                       f"a multiple of {width}", detail=str(path))
             blocks.append((name, fl, np.frombuffer(rec.data, dtype="<f8").reshape(-1, 1 + len(fl))))
 
-    try:
-        for rec in reader.records:
-            if bad_at is not None and not isinstance(rec, MessageIndex):
-                # a whole record (other than the damaged chunk's own message indexes) after it: not a torn tail
-                raise LogCorruptError("telemetry segment", str(path), "intact before its last chunk",
-                                      detail=f"the chunk ending at byte {bad_at} fails its CRC and records follow it")
-            if isinstance(rec, Chunk):
-                try:
-                    inner = breakup_chunk(rec, validate_crc=True)
-                except Exception as exc:  # noqa: BLE001 - CRC (ValueError), zstd, struct: the chunk is damaged
-                    bad_at = stream.pos
-                    note = f"last chunk damaged ({type(exc).__name__})"
-                    continue
-                for r in inner:
+    def check_summary(rec: Any) -> None:
+        """A summary Schema or Channel (no CRC of ours covers it): parses as the chunks' would, and agrees
+        with the definition of the same id in the chunks, if any. It never defines what a message means."""
+        if isinstance(rec, Schema):
+            try:
+                if rec.encoding != MESSAGE_ENCODING:
+                    raise ValueError("its encoding")
+                fl = _schema_fields(rec.data)
+            except ValueError as exc:
+                raise _Bad(f"is not a helideck-f64rows schema: {exc}") from None
+            if schemas.get(rec.id, fl) != fl:
+                raise _Bad(f"disagrees with schema {rec.id} of the chunks")
+        else:
+            if rec.message_encoding != MESSAGE_ENCODING or _name_problem(rec.topic):
+                raise _Bad("is not a helideck-f64rows channel")
+            if rec.id in channels and (channels[rec.id][0] != rec.topic
+                                       or schemas.get(rec.schema_id) != channels[rec.id][1]):
+                raise _Bad(f"disagrees with channel {rec.id} of the chunks")
+
+    # a file that ends with a Footer record (opcode, length 20, 20 bytes) and the magic was finished by the
+    # Recorder: nothing in it can be torn, so a record running past its end is damage (a flipped length bit)
+    foot = len(data) - len(_MCAP_MAGIC) - 29
+    finished = (foot >= len(_MCAP_MAGIC) and data.endswith(_MCAP_MAGIC) and data[foot] == Opcode.FOOTER
+                and data[foot + 1:foot + 9] == (20).to_bytes(8, "little"))
+
+    def tail(why: str) -> str:
+        """The note of a file that ends here; in a finished file, damage instead."""
+        if finished:
+            raise LogCorruptError("telemetry segment", str(path), "intact (it ends with a footer)",
+                                  detail=f"{bad[1]} record at byte {bad[0]} {bad[2]}" if bad else why)
+        return note or why
+
+    phase = "header"  # -> "data" (chunks) -> "summary" (after DataEnd) -> "done" (after the footer)
+    index: dict[int, list[tuple[int, int]]] | None = None  # the message index of the last whole chunk
+    indexed: set[int] = set()
+    prev = None  # opcode of the last record
+    bad: tuple[int, str, str] | None = None  # (offset, record kind, why) of a damaged record
+    complete = False
+    note = ""
+    pos = len(_MCAP_MAGIC)
+    while phase != "done":
+        if pos == len(data):
+            note = tail(f"no footer: the records end at byte {pos}")
+            break
+        if data[pos] == 0 and not data[pos:].strip(b"\0"):  # (opcode 0 is no MCAP record: test only then)
+            note = tail(f"zero-filled tail from byte {pos} of {len(data)} (a power cut)")
+            break
+        try:
+            opcode, end, body = split(data, pos)
+        except _Torn:
+            note = tail(f"torn tail: the record at byte {pos} ends past the end of the file ({len(data)} bytes)")
+            break
+        try:
+            kind = Opcode(opcode).name
+        except ValueError:
+            kind = f"opcode {opcode:#04x}"
+        if bad is not None and opcode != Opcode.MESSAGE_INDEX:
+            # a whole record (other than the damaged chunk's own message indexes) after it: not a torn tail
+            at, bkind, why = bad
+            raise LogCorruptError("telemetry segment", str(path), "intact before its last record",
+                                  detail=f"the {bkind} record at byte {at} {why}, and a whole {kind} record "
+                                         f"follows it at byte {pos}")
+        try:
+            if bad is not None:
+                pass  # the damaged record's message indexes: they describe nothing we read
+            elif phase == "header":
+                if opcode != Opcode.HEADER:
+                    raise _Bad("stands where the Header must be")
+                parse(Header.read, body)
+                phase = "data"
+            elif phase == "data" and opcode == Opcode.CHUNK:
+                records, index = chunk_records(decompress(parse(Chunk.read, body)))
+                indexed = set()
+                for r in records:
                     take(r)
+            elif phase == "data" and opcode == Opcode.MESSAGE_INDEX:
+                if prev not in (Opcode.CHUNK, Opcode.MESSAGE_INDEX) or index is None:
+                    raise _Bad("does not follow a chunk")
+                mi = parse(MessageIndex.read, body)
+                if mi.channel_id in indexed or index.get(mi.channel_id) != mi.records:
+                    raise _Bad("does not describe the messages of the chunk before it")
+                indexed.add(mi.channel_id)
+            elif phase == "data" and opcode == Opcode.DATA_END:
+                parse(DataEnd.read, body)
+                phase = "summary"
+            elif phase == "summary" and opcode in (Opcode.SCHEMA, Opcode.CHANNEL):
+                check_summary(parse(Schema.read if opcode == Opcode.SCHEMA else Channel.read, body))
+            elif phase == "summary" and opcode in summary_parsers:
+                parse(summary_parsers[opcode], body)
+            elif phase == "summary" and opcode == Opcode.FOOTER:
+                parse(Footer.read, body)
+                complete, phase = True, "done"
+            elif opcode == Opcode.MESSAGE:
+                raise _Bad("is a message outside any chunk, which the Recorder never writes and no CRC covers")
             else:
-                take(rec)
-            if isinstance(rec, Footer):
-                complete = True
-    except (_Torn, McapError) as exc:
-        note = note or f"torn tail ({type(exc).__name__}) at byte {stream.pos} of {len(data)}"
-    except LogCorruptError:
-        raise
-    if not complete and not note:
-        note = "no footer"
+                raise _Bad(f"stands where the Recorder never writes one (in the {phase} section)")
+        except _Bad as exc:
+            bad = (pos, kind, str(exc))
+            note = (f"last chunk damaged ({exc})" if opcode == Opcode.CHUNK
+                    else f"last record damaged (the {kind} record at byte {pos} {exc})")
+            index = None
+        prev = opcode
+        pos = end
+    if complete:
+        closing = data[pos:pos + len(_MCAP_MAGIC)]
+        if closing != _MCAP_MAGIC:  # (the records are all whole: a note, the segment stays complete)
+            note = "closing magic cut" if _MCAP_MAGIC.startswith(closing) else "bad closing magic"
     return _SegmentData(blocks, complete, note)
 
 
@@ -849,8 +1121,8 @@ def open_recording(
 
     ``channels`` / ``sessions`` restrict what is decoded (files of other sessions are not read).
     Raises :class:`ParameterError` for a folder that is not a recording and :class:`LogCorruptError`
-    for damage beyond a torn tail (a bad chunk with data after it, a broken event log inside, a bad
-    ``info.json``).
+    for damage beyond a torn tail (a damaged record of a segment with a whole record after it, see
+    :func:`_read_segment`; a broken event log inside; a bad ``info.json``), never another exception.
     """
     p = _check_folder(folder)
     info = _read_info(p)
