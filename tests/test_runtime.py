@@ -38,13 +38,14 @@ def test_rotation_helpers_match_the_library():
 # sized as for the console's live simulation (0.5 s of consecutive late ticks): these tests are about the
 # link and the clock; the watchdog's own boundaries are tested in lockstep, and on the real path by
 # test_slow_drive_responses_overrun_and_the_loop_watchdog_stops.
-RT = {"rate_hz": 100.0, "max_overruns": 50}
+RT = {"rate_hz": 100.0, "max_overruns": 50, "max_tick_ms": 100.0}
+RT_DRIVES = {"watchdog_ms": 200}  # a tick may take up to 100 ms here (half the drives' watchdog, as the default rule)
 
 
 def test_drive_server_killed_is_comm_lost_and_the_drives_stop(tmp_path):
     """The drives' server process is killed while compensating: COMM_LOST within the missed-exchange
     allowance, a coordinated stop, FAULT."""
-    rig = Rig(tmp_path, duration_s=6.0, cfg=config(tmp_path, runtime=RT)).start()
+    rig = Rig(tmp_path, duration_s=6.0, cfg=config(tmp_path, runtime=RT, drives=RT_DRIVES)).start()
     rig.wait_state("COMPENSATING", 8.0)
     time.sleep(1.0)
     rig.sd.stop()  # the drives' server dies
@@ -52,7 +53,7 @@ def test_drive_server_killed_is_comm_lost_and_the_drives_stop(tmp_path):
     rig.wait_state("FAULT", 3.0)
     rig.join()
     rec = rig.recording()
-    assert "COMM_LOST" in codes(rec), [(e["code"], e.get("text")) for e in rec.events]
+    assert "COMM_LOST" in codes(rec), "; ".join(f"{e['code']} {e.get('text')}" for e in rec.events)
     assert _t_of(rec, "COMM_LOST")[0] - t_kill < 0.2
     assert rig.summary["state"] == "FAULT"
 
@@ -63,7 +64,8 @@ def test_slow_drive_responses_overrun_and_the_loop_watchdog_stops(tmp_path):
     consecutive overruns while the legs may move the loop watchdog stops all axes (LOOP_WATCHDOG,
     latched). The timeout (40 ms) and the missed-exchange allowance keep a late answer from being a
     lost link: what is tested is the loop's lateness."""
-    rig = Rig(tmp_path, duration_s=4.0, cfg=config(tmp_path, runtime=RT, drives={"timeout_ms": 40.0, "max_missed": 2}))
+    rig = Rig(tmp_path, duration_s=4.0, cfg=config(tmp_path, runtime=RT, drives={**RT_DRIVES, "timeout_ms": 40.0,
+                                                                                    "max_missed": 2}))
     proxy = DelayProxy((rig.sd.host, rig.sd.port), 0.006)
     rig.start(via_port=proxy.port)
     s = rig.join()
