@@ -7,11 +7,12 @@ Run one atheris (libFuzzer) campaign, one target per parser::
     python tests/fuzz_targets.py tss1       -runs=100000 -seed=1
     python tests/fuzz_targets.py em3000     -runs=100000 -seed=1
     python tests/fuzz_targets.py modbus     -runs=100000 -seed=1
+    python tests/fuzz_targets.py modbus_tcp tests/fuzz_corpus/modbus_tcp -runs=1000000
     python tests/fuzz_targets.py control    tests/fuzz_corpus/control -runs=1000000
     python tests/fuzz_targets.py console_ws tests/fuzz_corpus/console_ws -max_total_time=600
     python tests/fuzz_targets.py mcap       tests/fuzz_corpus/mcap -max_total_time=600
 
-(``make fuzz`` runs all six on their corpora: tools/fuzz_all.py.) Any libFuzzer flag may follow the target
+(``make fuzz`` runs all seven on their corpora: tools/fuzz_all.py.) Any libFuzzer flag may follow the target
 (``-max_total_time=3600``, corpus folders, ``-jobs=4``, ``-merge=1``...). An invariant violated, or an
 exception other than the parser's own (``FrameError`` for the MRU codecs, ``ParameterError`` for the
 register decoder, ``AuthError``/``ParameterError`` for the control layer, ``ParameterError`` for the console
@@ -39,7 +40,8 @@ import sys
 #: speed). The MCAP reader is the recorder's ``_read_segment`` on top of the ``mcap`` package's record
 #: parser, so both are instrumented for that target.
 UNDER_TEST = {"tss1": ("helideck.io.mru_codecs",), "em3000": ("helideck.io.mru_codecs",),
-              "modbus": ("helideck.io.drives",), "control": ("helideck.io.control_msg",),
+              "modbus": ("helideck.io.drives", "helideck.io.modbus_tcp"),
+              "modbus_tcp": ("helideck.io.modbus_tcp",), "control": ("helideck.io.control_msg",),
               "console_ws": ("helideck.io.console",),
               "mcap": ("helideck.io.recorder", "mcap.data_stream", "mcap.records", "mcap.stream_reader",
                        "mcap.exceptions")}
@@ -381,42 +383,39 @@ def check_datagrams(fmt: str, datagrams: list[bytes], roll_definition: str) -> i
 
 
 # ------------------------------------------------------------------ Modbus: DriveBus.read on given register blocks
-class _Resp:
-    def __init__(self, registers, error: bool = False) -> None:
-        self.registers = registers
-        self._error = error
-
-    def isError(self) -> bool:  # noqa: N802 - pymodbus's name
-        return self._error
-
-
 class FakeModbusClient:
-    """Stands in for ``pymodbus.client.ModbusTcpClient`` under :class:`DriveBus`: each
-    ``read_input_registers`` call answers the next queued item (a register list, ``"error"`` for an
-    error response, or an exception instance to raise, as a transport failure does)."""
+    """Stands in for the network under :class:`DriveBus`: its transport is a real
+    :class:`~helideck.io.modbus_tcp.ModbusTcpMaster` whose ``transact`` answers the next queued item
+    instead of a socket: a register list (sent back as a function-code-4 answer of that many registers,
+    whatever was asked), ``"error"`` (an exception answer), raw ``bytes`` (the answer PDU as is) or an
+    exception instance (the transport failed: the master's ``None``). The master's answer checks and
+    DriveBus's decoding are what is fuzzed."""
 
     def __init__(self) -> None:
+        from helideck.io.modbus_tcp import ModbusTcpMaster
+
         self.queue: list = []
         self.counts: list[int] = []
+        self.master = ModbusTcpMaster("127.0.0.1", 1, timeout_s=0.05)  # never connected
+        self.master.transact = self._transact
 
-    def read_input_registers(self, address, count=1, slave=1):
-        self.counts.append(int(count))
+    def _transact(self, unit: int, pdu: bytes):
+        self.counts.append(struct.unpack_from(">H", pdu, 3)[0])
         item = self.queue.pop(0)
         if isinstance(item, BaseException):
-            raise item
+            return None
         if isinstance(item, str):
-            return _Resp([], error=True)
-        return _Resp(list(item))
-
-    def close(self) -> None:
-        pass
+            return bytes([pdu[0] | 0x80, 4])  # SERVER DEVICE FAILURE
+        if isinstance(item, bytes):
+            return item
+        regs = [int(x) for x in item]
+        return bytes([4, (2 * len(regs)) & 0xFF]) + struct.pack(f">{len(regs)}H", *regs)
 
 
 def make_bus() -> tuple[DriveBus, FakeModbusClient]:
-    bus = DriveBus("127.0.0.1", 1, timeout_s=0.05)  # never connected: its client is replaced
-    bus._c.close()
+    bus = DriveBus("127.0.0.1", 1, timeout_s=0.05)  # never connected: its transport is replaced
     fake = FakeModbusClient()
-    bus._c = fake  # the decoding path of DriveBus.read has no public seam (see docs/fuzzing.md)
+    bus._c = fake.master  # the decoding path of DriveBus.read has no public seam (see docs/fuzzing.md)
     return bus, fake
 
 
@@ -434,7 +433,14 @@ def ir_span() -> int:
 
 def ref_drive_state(item) -> dict | None:
     """What DriveBus.read must report for one answer: None (comm_ok False) or the decoded fields."""
-    if isinstance(item, (str, BaseException)) or len(item) < ir_span():
+    if isinstance(item, (str, BaseException)):
+        return None
+    if isinstance(item, bytes):  # a raw answer PDU: a drive's status only as exactly the FC 4 answer asked for
+        n = ir_span()
+        if len(item) != 2 + 2 * n or item[0] != 4 or item[1] != 2 * n:
+            return None
+        item = list(struct.unpack(f">{n}H", item[2:]))
+    if len(item) != ir_span():  # a block of another length than asked for is not an answer
         return None
     g = [int(x) for x in item]
     st = g[IR["STATUS"]]
@@ -449,9 +455,9 @@ def ref_drive_state(item) -> dict | None:
 
 
 def check_drive_read(bus: DriveBus, fake: FakeModbusClient, items: list) -> int:
-    """DriveBus.read over one answer per drive: never raises; a short, error or failed answer is
-    comm_ok False and no state (never guessed); a full one decodes to the reference. Returns the
-    states decoded."""
+    """DriveBus.read over one answer per drive: never raises; an answer of another length than asked
+    for, an exception answer, a malformed PDU or a failed transport is comm_ok False and no state (never
+    guessed); a full one decodes to the reference. Returns the states decoded."""
     assert len(items) == len(bus.units)
     fake.queue[:] = list(items)
     fake.counts.clear()
@@ -577,8 +583,8 @@ _BUS = None
 
 
 def target_modbus(data: bytes) -> None:
-    """DriveBus.read on one fuzzed answer per drive (register blocks of 0-10 registers, error
-    responses, transport exceptions), then from_regs on two integers of 18 bits."""
+    """DriveBus.read on one fuzzed answer per drive (register blocks of 0-10 registers, raw answer PDUs,
+    error responses, transport exceptions), then from_regs on two integers of 18 bits."""
     import atheris
 
     global _BUS
@@ -588,18 +594,77 @@ def target_modbus(data: bytes) -> None:
     fdp = atheris.FuzzedDataProvider(data)
     items = []
     for _ in bus.units:
-        kind = fdp.ConsumeIntInRange(0, 7)
+        kind = fdp.ConsumeIntInRange(0, 8)
         if kind == 0:
             items.append("error")
         elif kind == 1:
             items.append(ConnectionError("fuzz: transport failure"))
+        elif kind == 2:
+            items.append(fdp.ConsumeBytes(fdp.ConsumeIntInRange(1, 24)))
         else:
             items.append(fdp.ConsumeIntListInRange(fdp.ConsumeIntInRange(0, 10), 0, 0xFFFF))
     check_drive_read(bus, fake, items)
     check_from_regs(fdp.ConsumeIntInRange(-(2 ** 17), 2 ** 17), fdp.ConsumeIntInRange(-(2 ** 17), 2 ** 17))
 
 
-TARGETS = {"tss1": target_tss1, "em3000": target_em3000, "modbus": target_modbus}
+# ------------------------------------------------------------------ Modbus TCP: the master on a raw stream
+def ref_master_answer(stream: bytes, unit: int, tid: int, count: int) -> list[int] | None:
+    """What a function-code-4 request (transaction ``tid``, ``unit``, ``count`` registers) must get from
+    a server that sends ``stream`` and then closes: the registers of the first frame with both ids, when
+    that frame is a well-formed answer, and no frame header before it is broken (protocol id not 0, a
+    length outside 2..254); otherwise nothing (MBAP per the Modbus Messaging on TCP/IP guide, 3.1.3)."""
+    i = 0
+    while len(stream) - i >= 7:
+        t, proto, length, u = struct.unpack(">HHHB", stream[i:i + 7])
+        if proto != 0 or not 2 <= length <= 254 or i + 6 + length > len(stream):
+            return None
+        pdu = stream[i + 7:i + 6 + length]
+        i += 6 + length
+        if (t, u) == (tid, unit):
+            ok = pdu[0] == 4 and len(pdu) == 2 + 2 * count and pdu[1] == 2 * count
+            return list(struct.unpack(f">{count}H", pdu[2:])) if ok else None
+    return None
+
+
+def check_master_stream(stream: bytes, unit: int = 1, count: int = 8) -> bool:
+    """A fresh master on one end of a socket pair asks ``unit`` for ``count`` input registers; the
+    other end has sent ``stream`` and closed. The master never raises, never waits past its timeout
+    and answers exactly :func:`ref_master_answer` (its first transaction id is 1). True when it got
+    registers."""
+    import socket
+    import time
+
+    from helideck.io.modbus_tcp import ModbusTcpMaster
+
+    a, b = socket.socketpair()
+    try:
+        b.sendall(stream)
+        b.shutdown(socket.SHUT_WR)
+        m = ModbusTcpMaster.over(a, timeout_s=1.0)
+        t0 = time.monotonic()
+        got = m.read_input_registers(0, count, unit)
+        assert time.monotonic() - t0 < 0.9, "the master waited for a closed peer"
+        ref = ref_master_answer(stream, unit, 1, count)
+        assert got == ref, (stream, got, ref)
+        assert m.stats["transactions"] == 1
+        return got is not None
+    finally:
+        a.close()
+        b.close()
+
+
+def target_modbus_tcp(data: bytes) -> None:
+    """The master reading one answer from a server that sent the fuzzer's bytes: a prefix of stale
+    answers (well-formed frames of other transaction or unit ids, built from the bytes) before them,
+    half the time, so that the matching logic is reached often."""
+    if data and data[0] & 1:
+        k = data[1] % 4 if len(data) > 1 else 0
+        stale = b"".join(struct.pack(">HHHB", 2 + j, 0, 18, 1) + bytes([4, 16]) + bytes(16) for j in range(k))
+        data = stale + data[2:]
+    check_master_stream(bytes(data))
+
+
+TARGETS = {"tss1": target_tss1, "em3000": target_em3000, "modbus": target_modbus, "modbus_tcp": target_modbus_tcp}
 
 
 # ================================================================== issue 15: control port, console, MCAP reader
@@ -1251,7 +1316,7 @@ def target_mcap(data: bytes) -> None:
 
 
 TARGETS.update({"control": target_control, "console_ws": target_console_ws, "mcap": target_mcap})
-MAX_LEN = {"control": 4096, "console_ws": 4200, "mcap": 8192}  #: -max_len of the issue-15 targets
+MAX_LEN = {"control": 4096, "console_ws": 4200, "mcap": 8192, "modbus_tcp": 1024}  #: -max_len of the issue-15 targets
 
 
 # ------------------------------------------------------------------ open findings and the seed corpus
@@ -1375,6 +1440,11 @@ def seed_corpus() -> dict[str, dict[str, bytes]]:
         "em3000": {"seed-frame": b"\x00" + _EM_BASE, "seed-built-frame": b"\x01" + bytes(range(1, 20)),
                    "seed-stream": b"\x03" + bytes(range(30))},
         "modbus": {"seed-full-blocks": bytes([7]) + bytes(range(0, 250, 3)), "seed-errors": bytes([0, 1, 0, 1] * 4)},
+        # the issue-15 finding: an answer that came after its request timed out, then the right one
+        "modbus_tcp": {"seed-stale-then-answer": bytes([1, 2]) + struct.pack(">HHHB", 1, 0, 19, 1) + bytes([4, 16]) + bytes(range(16)),
+                       "seed-answer": bytes([0, 0]) + struct.pack(">HHHB", 1, 0, 19, 1) + bytes([4, 16]) + bytes(range(16)),
+                       "seed-exception": bytes([0, 0]) + struct.pack(">HHHB", 1, 0, 3, 1) + bytes([0x84, 4]),
+                       "seed-bad-protocol": bytes([0, 0]) + struct.pack(">HHHB", 1, 7, 19, 1) + bytes(18)},
         "control": {
             "seed-status-signed": b"\x01" + status,
             "seed-setpoint-signed": b"\x01" + setpoint,

@@ -331,7 +331,8 @@ def test_modbus_register_decoding_fuzz_1e5():
         decoded += fails.run(lambda it: ft.check_drive_read(bus, fake, it), items) or 0
     fails.check("DriveBus.read decoding")
     print(f"modbus: {3 * -(-N_INPUTS // 3)} answers, {decoded} decoded, {short} short blocks")
-    assert decoded > 0.6 * N_INPUTS and short > 0.1 * N_INPUTS, (decoded, short)  # expected 0.7, 0.2
+    # expected 0.6 (kinds 2-13 of 20: a block longer than asked for is no answer any more), 0.2
+    assert decoded > 0.55 * N_INPUTS and short > 0.1 * N_INPUTS, (decoded, short)
 
 
 def test_from_regs_and_to_regs_fuzz_1e5():

@@ -140,12 +140,6 @@ def peers():
                 p.kill()
 
 
-_FLAKY = ("issue 15, left open: with the loop watchdog on, this three-process loopback run on the 2-core CI machine "
-          "passed 1 of 3 and 2 of 3 runs at the end of the session (causes not yet isolated: a spurious stop or a "
-          "telemetry gap under load); skipped, not passed by luck, until it holds 20 in 20 (docs/fault_table.md)")
-
-
-@pytest.mark.skip(reason=_FLAKY)
 def test_loopback_compensates_like_the_offline_simulation(tmp_path, peers):
     from helideck.io.recorder import open_recording
     from helideck.studies.scenario import scenario_from_mapping
@@ -179,8 +173,10 @@ def test_loopback_compensates_like_the_offline_simulation(tmp_path, peers):
     off = np.degrees(res.run.pose[m][:, 3:5])
     ship_off = np.degrees(res.base_pose_W[m][:, 3:5])
     s_rt, s_off = top.std(axis=0), off.std(axis=0)
+    for e in rec.events:  # shown by pytest when the test fails
+        print("event", round(e["t_mono"] - t0_mono, 3), e["code"], e.get("text"))
     print(f"\nloopback top roll/pitch std {s_rt} deg, offline {s_off} deg; ship {ship.std(axis=0)} / "
-          f"{ship_off.std(axis=0)}; loop {summary['period_ms']}, overruns {summary['overruns']}")
+          f"{ship_off.std(axis=0)}; loop {summary['period_ms']}, overruns {summary['overruns']}, drive bus {summary['drives']}")
     # the same sea reached both: the uncompensated base motion agrees
     assert np.allclose(ship.std(axis=0), ship_off.std(axis=0), rtol=0.03), \
         (summary["telemetry"], [(e["code"], round(e["t_mono"] - t0_mono, 3)) for e in rec.events][:40])
@@ -213,7 +209,6 @@ def test_loopback_compensates_like_the_offline_simulation(tmp_path, peers):
     assert np.all(p_top <= bound99), (p_top, bound99)
 
 
-@pytest.mark.skip(reason=_FLAKY)
 def test_kill_9_drives_stop_on_their_watchdog_and_nothing_restarts_without_reset(tmp_path, peers):
     from helideck.io.recorder import open_recording
     from helideck.studies.scenario import load_shipped_scenario

@@ -35,7 +35,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 TARGETS_PY = ROOT / "tests" / "fuzz_targets.py"
 CORPUS = ROOT / "tests" / "fuzz_corpus"
-TARGETS = ("tss1", "em3000", "modbus", "control", "console_ws", "mcap")
+TARGETS = ("tss1", "em3000", "modbus", "modbus_tcp", "control", "console_ws", "mcap")
 _HASH = re.compile(r"^[0-9a-f]{40}$")
 
 

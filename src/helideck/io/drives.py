@@ -1,5 +1,5 @@
 """Drives over Modbus TCP (issue 9, parts 3 and 4): the register map, the runtime's client
-(:class:`DriveBus`, a pymodbus client) and simulated drives (:class:`SimDrives`, a pymodbus server,
+(:class:`DriveBus`, over :mod:`helideck.io.modbus_tcp`) and simulated drives (:class:`SimDrives`, a pymodbus server,
 ``helideck sim-drives``) whose axes follow velocity- and acceleration-limited servos and fault when
 their communication watchdog expires.
 
@@ -121,17 +121,25 @@ class DriveBus:
     """The runtime's client of three drives (unit ids 1-3) over Modbus TCP.
 
     Every call returns per axis ``comm_ok`` (the drive answered within ``timeout_s``) with the data;
-    a drive that does not answer is reported, never guessed. Not thread-safe (the control loop owns it).
+    a drive that does not answer is reported, never guessed: the transport is
+    :class:`helideck.io.modbus_tcp.ModbusTcpMaster`, which matches each answer to its request by
+    transaction id and drops answers that came too late. Not thread-safe (the control loop owns it).
     """
 
     def __init__(self, host: str, port: int, *, timeout_s: float = 0.05, units=(1, 2, 3)) -> None:
-        from pymodbus.client import ModbusTcpClient
+        from helideck.io.modbus_tcp import ModbusTcpMaster
 
         check_positive("timeout_s", timeout_s)
         self.units = tuple(int(u) for u in units)
         self._wd: dict = {}
-        self._c = ModbusTcpClient(host, port=int(port), timeout=timeout_s, retries=0)
+        self._c = ModbusTcpMaster(host, int(port), timeout_s=timeout_s)
         self._heartbeat = 0
+
+    @property
+    def stats(self) -> dict:
+        """The transport's counts: transactions, answered, timeouts, stale (late answers dropped),
+        exceptions, malformed, reconnects, desync."""
+        return dict(self._c.stats)
 
     def connect(self) -> bool:
         return bool(self._c.connect())
@@ -140,11 +148,7 @@ class DriveBus:
         self._c.close()
 
     def _write(self, unit: int, address: int, values: list[int]) -> bool:
-        try:
-            r = self._c.write_registers(address, values, slave=unit)
-            return not r.isError()
-        except Exception:  # noqa: BLE001 - any transport failure is "no answer" for the supervisor
-            return False
+        return self._c.write_registers(address, values, unit)
 
     def configure(self, watchdog_ms: int) -> list[bool]:
         """Set every drive's communication watchdog (must be > 0: refused here as by the drives)."""
@@ -158,43 +162,34 @@ class DriveBus:
                (CONTROL["FAULT_RESET"] if fault_reset else 0)
         return [self._write(u, HR["CONTROL"], [word]) for u in self.units]
 
+    def _setpoint_block(self, u: int, p: float) -> list[int]:
+        # set-point, watchdog (it sits between them: rewritten with its configured value) and heartbeat
+        return to_regs(int(round(p * 1e6))) + [self._wd.get(u, 0), self._heartbeat]
+
     def command(self, positions_m) -> list[bool]:
         """Write the three set-points and the heartbeat (one write per drive, the heartbeat changes)."""
         self._heartbeat = (self._heartbeat + 1) & 0xFFFF
-        pos = np.asarray(positions_m, float)
-        ok = []
-        for u, p in zip(self.units, pos):
-            # set-point, watchdog (it sits between them: rewritten with its configured value) and heartbeat
-            ok.append(self._write(u, HR["SETPOINT_UM"], to_regs(int(round(p * 1e6))) + [self._wd.get(u, 0), self._heartbeat]))
-        return ok
+        return [self._write(u, HR["SETPOINT_UM"], self._setpoint_block(u, p))
+                for u, p in zip(self.units, np.asarray(positions_m, float))]
+
+    @staticmethod
+    def _decoded(regs) -> tuple[bool, DriveState | None]:
+        if regs is None:
+            return False, None
+        try:
+            return True, decode_status(regs)
+        except ParameterError:  # a block that is not a drive's status: no answer
+            return False, None
 
     def cycle(self, positions_m) -> list[tuple[bool, DriveState | None]]:
         """The cyclic exchange: per drive one FC 23 transaction writes the set-point, the watchdog and
         the heartbeat and reads the status mirror (HR 16-23) back."""
         self._heartbeat = (self._heartbeat + 1) & 0xFFFF
-        out = []
-        for u, p in zip(self.units, np.asarray(positions_m, float)):
-            try:
-                r = self._c.readwrite_registers(read_address=MIRROR, read_count=_N_IR, write_address=HR["SETPOINT_UM"],
-                                                values=to_regs(int(round(p * 1e6))) + [self._wd.get(u, 0), self._heartbeat],
-                                                slave=u)
-                out.append((False, None) if r.isError() else (True, decode_status(r.registers)))
-            except Exception:  # noqa: BLE001 - see _write
-                out.append((False, None))
-        return out
+        return [self._decoded(self._c.readwrite_registers(MIRROR, _N_IR, HR["SETPOINT_UM"], self._setpoint_block(u, p), u))
+                for u, p in zip(self.units, np.asarray(positions_m, float))]
 
     def read(self) -> list[tuple[bool, DriveState | None]]:
-        out = []
-        for u in self.units:
-            try:
-                r = self._c.read_input_registers(0, count=_N_IR, slave=u)
-                if r.isError():
-                    out.append((False, None))
-                    continue
-                out.append((True, decode_status(r.registers)))
-            except Exception:  # noqa: BLE001 - see _write
-                out.append((False, None))
-        return out
+        return [self._decoded(self._c.read_input_registers(0, _N_IR, u)) for u in self.units]
 
 
 # -------------------------------------------------------------------------------- simulated drives

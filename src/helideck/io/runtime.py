@@ -1272,6 +1272,9 @@ class Runtime:
             "control": ({"accepted": port.accepted, "invalid": port.invalid, "rejected": port.rejected}
                         if port is not None else None),
             "telemetry": dict(rec.stats),
+            # the drive bus's transport counts where it has them (Modbus TCP: timeouts, late answers dropped,
+            # exception answers, reconnects)
+            "drives": dict(getattr(bus, "stats", None) or {}),
         }
         rec.event("RUNTIME_END", f"runtime ended in {state.value}", t_mono=now, summary=self.summary)
         gc.unfreeze()
