@@ -409,7 +409,7 @@ class FakeModbusClient:
         if isinstance(item, bytes):
             return item
         regs = [int(x) for x in item]
-        return bytes([4, (2 * len(regs)) & 0xFF]) + struct.pack(f">{len(regs)}H", *regs)
+        return bytes([pdu[0], (2 * len(regs)) & 0xFF]) + struct.pack(f">{len(regs)}H", *regs)
 
 
 def make_bus() -> tuple[DriveBus, FakeModbusClient]:
@@ -431,13 +431,14 @@ def ir_span() -> int:
     return max(a + (2 if n in _IR_INT32 else 1) for n, a in IR.items())
 
 
-def ref_drive_state(item) -> dict | None:
-    """What DriveBus.read must report for one answer: None (comm_ok False) or the decoded fields."""
+def ref_drive_state(item, fc: int = 4) -> dict | None:
+    """What DriveBus.read (function code 4) or DriveBus.cycle (23) must report for one answer: None
+    (comm_ok False) or the decoded fields."""
     if isinstance(item, (str, BaseException)):
         return None
     if isinstance(item, bytes):  # a raw answer PDU: a drive's status only as exactly the FC 4 answer asked for
         n = ir_span()
-        if len(item) != 2 + 2 * n or item[0] != 4 or item[1] != 2 * n:
+        if len(item) != 2 + 2 * n or item[0] != fc or item[1] != 2 * n:
             return None
         item = list(struct.unpack(f">{n}H", item[2:]))
     if len(item) != ir_span():  # a block of another length than asked for is not an answer
@@ -454,18 +455,19 @@ def ref_drive_state(item) -> dict | None:
     return out
 
 
-def check_drive_read(bus: DriveBus, fake: FakeModbusClient, items: list) -> int:
-    """DriveBus.read over one answer per drive: never raises; an answer of another length than asked
-    for, an exception answer, a malformed PDU or a failed transport is comm_ok False and no state (never
-    guessed); a full one decodes to the reference. Returns the states decoded."""
+def check_drive_read(bus: DriveBus, fake: FakeModbusClient, items: list, *, cycle: bool = False) -> int:
+    """DriveBus.read (or, with ``cycle``, the cyclic exchange DriveBus.cycle, function code 23) over one
+    answer per drive: never raises; an answer of another length than asked for, an exception answer, a
+    malformed PDU or a failed transport is comm_ok False and no state (never guessed); a full one decodes
+    to the reference. Returns the states decoded."""
     assert len(items) == len(bus.units)
     fake.queue[:] = list(items)
     fake.counts.clear()
-    out = bus.read()
+    out = bus.cycle([0.6, 0.6, 0.6]) if cycle else bus.read()
     assert len(out) == len(items) and not fake.queue and fake.counts == [ir_span()] * len(items), fake.counts
     n = 0
     for item, (ok, state) in zip(items, out):
-        ref = ref_drive_state(item)
+        ref = ref_drive_state(item, 23 if cycle else 4)
         if ref is None:
             assert ok is False and state is None, (item, ok, state)
             continue
@@ -603,7 +605,7 @@ def target_modbus(data: bytes) -> None:
             items.append(fdp.ConsumeBytes(fdp.ConsumeIntInRange(1, 24)))
         else:
             items.append(fdp.ConsumeIntListInRange(fdp.ConsumeIntInRange(0, 10), 0, 0xFFFF))
-    check_drive_read(bus, fake, items)
+    check_drive_read(bus, fake, items, cycle=fdp.ConsumeBool())
     check_from_regs(fdp.ConsumeIntInRange(-(2 ** 17), 2 ** 17), fdp.ConsumeIntInRange(-(2 ** 17), 2 ** 17))
 
 

@@ -220,7 +220,8 @@ def stack(tmp_path_factory):
     # console's server) and the loop watchdog sized as the console's live simulation sizes it on a shared
     # machine (0.5 s of consecutive late ticks, a tick of half the drives' watchdog)
     cfg = config(tmp, runtime={"commands": ["HOME"], "control_port": port, "fade_s": 0.5, "rate_hz": 50.0,
-                               "control_key_file": str(key), "max_overruns": 25, "max_tick_ms": 250.0},
+                               "control_key_file": str(key), "max_overruns": 25, "max_tick_ms": 250.0,
+                               "max_late_fraction": 0.5},
                  supervisor={"hold_s": 0.3, "recover_s": 0.5}, drives={"timeout_ms": 100.0, "watchdog_ms": 500, "max_missed": 3})
     rig = Rig(tmp, cfg=cfg, duration_s=150.0).start()
     rig.wait_state("READY", 30.0)

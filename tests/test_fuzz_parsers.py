@@ -306,7 +306,8 @@ def test_stream_decoder_fuzz_1e5(fmt):
 
 # ------------------------------------------------------------------ numpy fuzzer: Modbus decoding
 def test_modbus_register_decoding_fuzz_1e5():
-    """1e5 answers to DriveBus.read (33 334 reads of three drives): register blocks of 0 to span + 4
+    """1e5 answers to DriveBus.read and DriveBus.cycle (FC 23), half each (33 334 exchanges of three
+    drives): register blocks of 0 to span + 4
     registers (a fifth shorter than the map), biased to edge values, error responses and transport
     exceptions. A full block decodes to the reference (struct '>i'); anything else is comm_ok False,
     never a guessed state; nothing escapes."""
@@ -328,7 +329,7 @@ def test_modbus_register_decoding_fuzz_1e5():
                 n = span if kind < 14 else d(span) if kind < 18 else span + 1 + d(4)
                 short += n < span
                 items.append([d.pick(edges) if d(3) == 0 else d(65536) for _ in range(n)])
-        decoded += fails.run(lambda it: ft.check_drive_read(bus, fake, it), items) or 0
+        decoded += fails.run(lambda it: ft.check_drive_read(bus, fake, it, cycle=bool(d(2))), items) or 0
     fails.check("DriveBus.read decoding")
     print(f"modbus: {3 * -(-N_INPUTS // 3)} answers, {decoded} decoded, {short} short blocks")
     # expected 0.6 (kinds 2-13 of 20: a block longer than asked for is no answer any more), 0.2
@@ -522,12 +523,13 @@ _BUS = None
 
 
 @FAST
-@given(st.lists(st.lists(st.integers(0, 0xFFFF), max_size=12) | st.just("error"), min_size=3, max_size=3))
-def test_hypothesis_modbus_blocks(items):
+@given(st.lists(st.lists(st.integers(0, 0xFFFF), max_size=12) | st.just("error") | st.binary(min_size=1, max_size=24),
+                min_size=3, max_size=3), st.booleans())
+def test_hypothesis_modbus_blocks(items, cycle):
     global _BUS
     if _BUS is None:
         _BUS = ft.make_bus()
-    ft.check_drive_read(*_BUS, items)
+    ft.check_drive_read(*_BUS, items, cycle=cycle)
 
 
 _ANY = (st.integers() | st.floats(allow_nan=True) | st.booleans() | st.none() | st.text(max_size=3)

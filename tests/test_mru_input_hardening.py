@@ -400,3 +400,28 @@ def test_scheduled_mru_virtual_clock_and_bound():
     with pytest.raises(ParameterError) as e:
         ScheduledMru(sched, max_per_poll=0)
     assert e.value.name == "max_per_poll"
+
+
+@pytest.mark.parametrize("fmt, status", [("tss1", "f"), ("tss1", "H"), ("em3000", 0x9A), ("em3000", 0xA3)])
+def test_one_invalid_sample_increments_the_invalid_count_and_is_never_used(fmt, status):
+    """A3: one sample with a not-usable status (TSS1 lower-case 'f' DEGRADED, 'H' not aligned; EM3000
+    0x9A INVALID, 0xA3 SENSOR_ERROR) among valid ones: ``counts.invalid`` goes up by exactly one, the
+    sample is classified INVALID and the input says so at once (the device itself reports its data bad:
+    the runtime holds, row A3), with no sample to use; the next valid sample is VALID again."""
+    from helideck.io.mru_codecs import MruStatus
+
+    enc = encode_tss1_sample if fmt == "tss1" else encode_em3000_sample
+    raw = {"tss1": {"f": MruStatus.DEGRADED, "H": MruStatus.INVALID},
+           "em3000": {0x9A: MruStatus.INVALID, 0xA3: MruStatus.SENSOR_ERROR}}[fmt][status]
+    good = [AttitudeSample(0.0, 0.001 * k, 0.0, 0.0, yaw_rad=0.0) for k in range(6)]
+    bad = AttitudeSample(0.0, 0.0035, 0.0, 0.0, yaw_rad=0.0, status=raw)
+    kw = {"status": status} if fmt == "tss1" else {"status_byte": status}
+    frames = [enc(s) for s in good[:3]] + [enc(bad, **kw)] + [enc(s) for s in good[3:]]
+    m = ScheduledMru([(0.02 * k, f) for k, f in enumerate(frames)], fmt, t0=0.0)
+    seen = []
+    for k in range(len(frames)):
+        seen += [c.verdict for c in m.poll(0.02 * k)]
+        verdict, sample, _ = m.current(0.02 * k)
+        assert verdict == ("INVALID" if k == 3 else "VALID"), (k, verdict)
+    assert seen == ["VALID"] * 3 + ["INVALID"] + ["VALID"] * 3, seen
+    assert m.counts.invalid == 1 and m.counts.valid == 6

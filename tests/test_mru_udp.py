@@ -94,9 +94,10 @@ def test_frozen_invalid_and_silent_windows(samples):
                 verdicts[round(t, 3)] = c.verdict
         ts = np.array(sorted(verdicts))
         v = np.array([verdicts[t] for t in ts])
-        # frozen: flagged from the 10th identical sample on, for the rest of the window
+        # frozen: flagged once the identical samples span stale_s (0.1 s: the 6th at 50 Hz, before the
+        # 10th of frozen_n), for the rest of the window
         fz = (ts >= 4.0) & (ts < 6.0)
-        assert np.all(v[fz][9:] == "FROZEN") and np.all(v[fz][:9] == "VALID")
+        assert np.all(v[fz][5:] == "FROZEN") and np.all(v[fz][:5] == "VALID"), v[fz][:12]
         assert np.all(v[(ts >= 8.0) & (ts < 9.0)] == "INVALID")
         assert np.all(v[(ts > 6.1) & (ts < 8.0)] == "VALID")
         assert not np.any((ts >= 12.0) & (ts < 13.0))  # silence: nothing arrived

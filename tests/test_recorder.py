@@ -598,6 +598,38 @@ class _FlakyDisk(SegmentIO):
         super().fsync(fd)
 
 
+class _StuckDisk(SegmentIO):
+    """A disk whose writes hang until ``release`` is set; ``entered`` is set once a write hangs."""
+
+    def __init__(self):
+        self.entered, self.release = threading.Event(), threading.Event()
+
+    def write(self, fd, data):
+        self.entered.set()
+        self.release.wait(30.0)
+        super().write(fd, data)
+
+
+def test_a_full_queue_drops_its_oldest_samples_and_keeps_the_newest(tmp_path):
+    """C7: the writer hangs on a write (a stuck disk) while the loop records 1000 samples into a queue of
+    100: record() never blocks, 900 are dropped, counted and reported by record() returning False, and
+    once the disk comes back the recording holds exactly the newest 100 (what led up to the present)
+    with every event."""
+    disk = _StuckDisk()
+    with Recorder(tmp_path / "rec", queue_max=100, io=disk, flush_s=0.01) as rec:
+        rec.add_channel("x", ["v"])
+        rec.record("x", -1.0, [-1.0])
+        assert disk.entered.wait(10.0)  # the writer is inside its first write, draining nothing
+        ok = [rec.record("x", float(i), [float(i)]) for i in range(1000)]
+        seq = rec.event("AFTER", "recorded while the disk hung")
+        assert rec.stats["dropped"] == 900 and ok == [True] * 100 + [False] * 900
+        disk.release.set()
+    r = open_recording(tmp_path / "rec")
+    assert np.array_equal(r.channels["x"]["t"], np.r_[-1.0, np.arange(900.0, 1000.0)])
+    assert np.array_equal(r.channels["x"]["v"], r.channels["x"]["t"])
+    assert [e["seq"] for e in r.events if e["code"] == "AFTER"] == [seq]
+
+
 def test_slow_and_full_disk_never_block_drop_counted_events_kept(tmp_path):
     disk = _FlakyDisk()
     folder = tmp_path / "rec"

@@ -38,7 +38,7 @@ def test_rotation_helpers_match_the_library():
 # sized as for the console's live simulation (0.5 s of consecutive late ticks): these tests are about the
 # link and the clock; the watchdog's own boundaries are tested in lockstep, and on the real path by
 # test_slow_drive_responses_overrun_and_the_loop_watchdog_stops.
-RT = {"rate_hz": 100.0, "max_overruns": 50, "max_tick_ms": 100.0}
+RT = {"rate_hz": 100.0, "max_overruns": 50, "max_tick_ms": 100.0, "max_late_fraction": 0.5}  # a shared 2-core machine
 RT_DRIVES = {"watchdog_ms": 200}  # a tick may take up to 100 ms here (half the drives' watchdog, as the default rule)
 
 
@@ -93,7 +93,7 @@ def test_wall_clock_jump_changes_nothing(tmp_path, monkeypatch):
     monkeypatch.setattr(_time, "time", lambda: real() + (3600.0 if 2.0 < real() - t_start < 4.0 else 0.0))
     # 50 Hz: the loop and the drives' model share one thread on a 2-core machine (the test is about the
     # clock; the loop's timing at its rated speed is benchmarks/bench_runtime_timing.py's)
-    rig = LockstepRig(tmp_path, duration_s=6.0, clock=RealClock(), cfg=config(tmp_path, runtime={"rate_hz": 50.0},
+    rig = LockstepRig(tmp_path, duration_s=6.0, clock=RealClock(), cfg=config(tmp_path, runtime={"rate_hz": 50.0, "max_late_fraction": 0.5},
                                                                                drives={"watchdog_ms": 200, "timeout_ms": 50.0}))
     s = rig.run()
     assert s["state"] == "COMPENSATING", [(e["code"], e.get("text")) for e in rig.recording().events]
@@ -201,7 +201,8 @@ def test_runtime_over_serial_mru_and_the_la23_board(tmp_path):
     dev = board.start()
     master, slave = os.openpty()
     cfg = runtime_config_from_mapping(config(
-        tmp_path, runtime={"rate_hz": 50.0, "scenario": "lab-prototype", "fade_s": 1.0, "max_overruns": 25},
+        tmp_path, runtime={"rate_hz": 50.0, "scenario": "lab-prototype", "fade_s": 1.0, "max_overruns": 25,
+                              "max_late_fraction": 0.5},
         mru={"url": f"serial://{os.ttyname(slave)}?baud=19200"},
         drives={"url": f"ascii://{dev}", "watchdog_ms": 200, "timeout_ms": 50.0}))
     rt = Runtime(cfg)

@@ -54,7 +54,7 @@ def _runtime_config(tmp_path, scenario, mru_port, drives_port, control_port, *, 
                        "control_key_file": str(tmp_path / "control.key"),
                        # three processes on 2 cores: the loop watchdog sized as the console's live simulation
                        # sizes it (0.5 s of consecutive late ticks); its boundaries are tested in lockstep
-                       "max_overruns": int(round(0.5 * rate_hz))},
+                       "max_overruns": int(round(0.5 * rate_hz)), "max_late_fraction": 0.5},
            "mru": {"url": f"udp://127.0.0.1:{mru_port}"},
            # the drives' watchdog 200 ms: a tick may take up to 100 ms (half of it) on this shared machine
            "drives": {"url": f"modbus://127.0.0.1:{drives_port}", "watchdog_ms": 200, "timeout_ms": 20.0},

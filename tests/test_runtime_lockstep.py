@@ -88,9 +88,11 @@ def test_mru_fault_holds_ramps_to_neutral_then_rearm_or_resume(tmp_path, fault, 
     base = rig.schedule[0][0]
     t_fault = rig.t_mru0 + win[0] - base
     t_lost = _t_of(rec, "MRU_LOST")[0]
-    # detection: stale after stale_s; frozen after frozen_n samples (10 at 50 Hz); else the next sample
+    # detection: stale after stale_s; frozen once identical samples span stale_s (A2); else the next sample
     # (implausible samples are rejected, not acted on: the input goes on the last valid sample until stale)
-    assert 0.0 <= t_lost - t_fault <= {"silent": 0.1, "frozen": 0.2, "out_of_range": 0.1}.get(fault, 0.02) + 2 * rig.rt.T
+    # A1: within T_stale + T of the first missing sample (the tick after the last sample turned stale)
+    assert 0.0 <= t_lost - t_fault <= {"silent": 0.1, "frozen": 0.1, "out_of_range": 0.1}.get(fault, 0.02) + rig.rt.T, \
+        (fault, t_lost - t_fault)
     assert not any(k in c for k in ("QUICK_STOP", "STOPPED", "LIMIT_TRACKING", "DRIVE_FAULT"))
     L = rec.channels["legs"]
     V = np.column_stack([L["v1"], L["v2"], L["v3"]])
@@ -473,8 +475,9 @@ def _slow(rig, ticks_from, n, dt_s, every=1):
 @pytest.mark.parametrize("streak, stops", [(4, False), (5, True)])
 def test_loop_watchdog_stops_on_a_streak_of_overruns(tmp_path, streak, stops):
     """Finding 6: runtime.max_overruns (5) consecutive overruns while compensating give a coordinated
-    stop (LOOP_WATCHDOG, latched); one fewer does not."""
-    rig = LockstepRig(tmp_path, duration_s=6.0)
+    stop (LOOP_WATCHDOG, latched); one fewer does not. (The window rule, which four late periods would
+    trip too, is off here: test_loop_watchdog_window_rule tests it.)"""
+    rig = LockstepRig(tmp_path, duration_s=6.0, cfg=config(tmp_path, runtime={"max_late_fraction": 1.0}))
     k = _slow(rig, 800, streak, 1.5 * rig.rt.T)  # 1.5 periods each: each tick overruns
     rig.run()
     c = codes(rig.recording())
@@ -498,11 +501,35 @@ def test_loop_watchdog_stops_on_one_tick_past_the_bound(tmp_path, dt_ms, stops):
     assert rig.summary["state"] == ("FAULT" if stops else "COMPENSATING")
 
 
+@pytest.mark.parametrize("n, every_s, stops", [(2, 1.0, False), (3, 1.0, True), (3, 5.5, False)])
+def test_loop_watchdog_window_rule(tmp_path, n, every_s, stops):
+    """A10's window rule at its defaults (runtime.late_window_s 10 s, max_late_fraction 0.001: at 200 Hz
+    more than 2 of the window's 2000 periods later than 1.5 T, its p99.9 above 1.5 T): isolated 10 ms
+    stalls (one late period of 2 T each, never a streak, under the tick bound) while compensating. Two
+    within 10 s: no stop; three: a coordinated stop, LOOP_WATCHDOG naming the rule, latched; three,
+    5.5 s apart (never more than 2 in a window): no stop."""
+    rig = LockstepRig(tmp_path, duration_s=2.5 + (n - 1) * every_s + 1.5)
+    _slow(rig, 500, n, 2.0 * rig.rt.T, every=int(round(every_s / rig.rt.T)))
+    rig.run()
+    rec = rig.recording()
+    c = codes(rec)
+    lp = rec.channels["loop"]
+    moving = lp["t"] > _t_of(rec, "START")[0]
+    assert int(np.sum(lp["period"][moving] > 1.5 * rig.rt.T)) >= min(n, 3)
+    if stops:
+        e = next(e for e in rec.events if e["code"] == "LOOP_WATCHDOG")
+        assert "3 periods over 1.5 T in 10 s (limit 2" in e["text"], e["text"]
+        assert rig.summary["state"] == "FAULT" and "LOOP_WATCHDOG" in rig.summary["latched"]
+        assert not rig.sd.enabled.any()
+    else:
+        assert "LOOP_WATCHDOG" not in c and rig.summary["state"] == "COMPENSATING", c
+
+
 def test_isolated_overruns_are_counted_and_skipped_without_a_stop(tmp_path):
     """A 40 ms stall every 20th tick: counted, the missed ticks skipped (never run late in a burst), the
     loop keeps its phase (absolute deadlines), and the watchdog does not trip (no streak, under the
-    bound)."""
-    rig = LockstepRig(tmp_path, duration_s=6.0)
+    bound; the window rule, which they would trip, is off here)."""
+    rig = LockstepRig(tmp_path, duration_s=6.0, cfg=config(tmp_path, runtime={"max_late_fraction": 1.0}))
     _slow(rig, 200, 40, 0.04, every=20)
     s = rig.run()
     assert s["overruns"] >= 30 and s["ticks_skipped"] >= 30 * 7
@@ -775,30 +802,35 @@ def test_a_reset_outside_a_stop_touches_nothing(tmp_path):
     assert refused and "nothing to reset" in refused[0]["error"]
 
 
+def _insert_roll_glitches(rig, at_s, jump_deg=20.0):
+    """One TSS1 datagram with the roll ``jump_deg`` off inserted after the sample due ``t`` s into the MRU
+    stream, for each ``t`` in ``at_s``, halfway to the next one; the rig's lockstep MRU rebuilt on it."""
+    import dataclasses
+
+    from helideck.io.mru_codecs import encode_tss1_sample
+    from helideck.io.runtime import scenario_mru_samples
+
+    smp = scenario_mru_samples(rig.cfg.scenario, rig.schedule[-1][0] - rig.schedule[0][0] + 1.0)[0]
+    for t in sorted(at_s, reverse=True):
+        i = next(k for k, (tk, _) in enumerate(rig.schedule) if tk - rig.schedule[0][0] >= t)
+        s0 = min(smp, key=lambda x: abs(x.t_s - (rig.schedule[i][0] - rig.schedule[0][0] + smp[0].t_s)))
+        bad = encode_tss1_sample(dataclasses.replace(s0, roll_rad=s0.roll_rad + math.radians(jump_deg)))
+        rig.schedule.insert(i + 1, (0.5 * (rig.schedule[i][0] + rig.schedule[i + 1][0]), bad))
+    rig.rx = rig.rt._mru = type(rig.rx)(rig.schedule, "tss1", t0=rig.t_mru0, stale_s=rig.cfg.mru.stale_s,
+                                        frozen_n=rig.cfg.mru.frozen_n)
+
+
 def test_one_implausible_sample_is_rejected_and_changes_nothing(tmp_path):
     """A4: one datagram with a +20 deg roll inserted between two samples while compensating is rejected
     (counted, a rate-limited MRU_REJECTED alarm), the runtime stays COMPENSATING, and the commands are
     identical to the run without it."""
-    import dataclasses
-
-    from helideck.io.mru_codecs import encode_tss1_sample
-
     runs = []
     for glitch in (False, True):
         d = tmp_path / str(glitch)
         d.mkdir()
         rig = LockstepRig(d, duration_s=6.0)
         if glitch:
-            i = next(k for k, (t, _) in enumerate(rig.schedule) if t - rig.schedule[0][0] >= 4.0)
-            from helideck.io.runtime import scenario_mru_samples
-
-            smp = scenario_mru_samples(rig.cfg.scenario, 11.0)[0]
-            s0 = min(smp, key=lambda x: abs(x.t_s - (rig.schedule[i][0] - rig.schedule[0][0] + smp[0].t_s)))
-            bad = encode_tss1_sample(dataclasses.replace(s0, roll_rad=s0.roll_rad + math.radians(20.0)))
-            t_ins = 0.5 * (rig.schedule[i][0] + rig.schedule[i + 1][0])
-            rig.schedule.insert(i + 1, (t_ins, bad))
-            rig.rx = rig.rt._mru = type(rig.rx)(rig.schedule, "tss1", t0=rig.t_mru0, stale_s=rig.cfg.mru.stale_s,
-                                                frozen_n=rig.cfg.mru.frozen_n)
+            _insert_roll_glitches(rig, [4.0])
         s = rig.run()
         rec = rig.recording()
         runs.append((s, codes(rec), np.column_stack([rec.channels["legs"][f"Lcmd{j}"] for j in (1, 2, 3)]),
@@ -807,6 +839,27 @@ def test_one_implausible_sample_is_rejected_and_changes_nothing(tmp_path):
     assert s1["state"] == "COMPENSATING" and "MRU_LOST" not in c1 and "HOLD" not in c1
     assert n1.out_of_range == n0.out_of_range + 1 and "MRU_REJECTED" in c1 and "MRU_REJECTED" not in c0
     assert C0.shape == C1.shape and np.array_equal(C0, C1)
+
+
+def test_rejected_samples_alarm_at_most_every_10_s_with_their_count(tmp_path):
+    """A4's rate-limited alarm: eight implausible samples, five within 1 s and three more 1 s apart: the
+    first gives MRU_REJECTED at once (count 1), the next seven one event 10 s after it (count 7): two
+    events, never two within 10 s, their counts summing to the rejects (the receiver's out-of-range
+    count), and compensation unbroken throughout."""
+    at = [3.0, 3.2, 3.4, 3.6, 3.8, 5.0, 6.0, 7.0]
+    rig = LockstepRig(tmp_path, duration_s=14.5)
+    _insert_roll_glitches(rig, at)
+    s = rig.run()
+    rec = rig.recording()
+    ev = [e for e in rec.events if e["code"] == "MRU_REJECTED"]
+    t = np.array([e["t_mono"] for e in ev]) - rig.rt._t0
+    n = [e["count"] for e in ev]
+    print(list(zip(t.round(3), n)))
+    assert len(ev) == 2 and n == [1, 7], (t, n)
+    assert abs(t[0] - t[1] + 10.0) < 0.05  # the second as soon as 10 s have passed
+    assert np.all(np.diff(t) >= 10.0 - 1e-9)
+    assert sum(n) == rig.rx.counts.out_of_range == len(at)
+    assert s["state"] == "COMPENSATING" and "MRU_LOST" not in codes(rec)
 
 
 @pytest.mark.parametrize("drop, degraded, lost", [(0.0, False, False), (0.3, True, False), (0.6, True, True)])

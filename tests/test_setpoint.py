@@ -133,7 +133,11 @@ def test_missed_answers_count_as_lost_only_beyond_max_missed(max_missed, gaps, l
                                                    "state_file": str(tmp_path / "state.json")},
                                        "drives": {"max_missed": max_missed, "watchdog_ms": 100},
                                        "record": {"enabled": False}})
-    rt = Runtime(cfg, mru=_SilentMru())
+    from helideck.io.runtime import VirtualClock
+
+    # lockstep on a virtual clock: the exchange count is what is tested, not this machine's timing (on the
+    # real clock a loaded run could trip the loop watchdog first)
+    rt = Runtime(cfg, mru=_SilentMru(), clock=VirtualClock())
     rt._drives = _FlakyBus(rt.home, gaps)
     rt.run(1.5)
     codes = [e["code"] for e in rt.events]

@@ -744,8 +744,10 @@ class SimulateSource(RuntimeSource):
                                    "control_key_file": str(self.key_file), "deadman_s": float(deadman_s),
                                    "duration_s": self.duration_s + 10.0,
                                    # the loop watchdog sized like the drives' link below, for the same shared
-                                   # machine: 0.5 s of consecutive late ticks, or one tick of half the watchdog
-                                   "max_overruns": max(6, int(round(0.5 * float(rate_hz)))), "max_tick_ms": 500.0},
+                                   # machine: 0.5 s of consecutive late ticks, one tick of half the watchdog, or
+                                   # half the periods of 10 s later than 1.5 T
+                                   "max_overruns": max(6, int(round(0.5 * float(rate_hz)))), "max_tick_ms": 500.0,
+                                   "max_late_fraction": 0.5},
                        "mru": {"url": f"udp://127.0.0.1:{self.ports['mru']}"},
                        # a simulation on a shared machine (the browser beside it): a drive may miss a few
                        # exchanges before its link counts as lost; the simulated drives' watchdog stays on

@@ -657,6 +657,8 @@ class SimLa23:
 
 
 # ------------------------------------------------------------------------------ host side
+HANDSHAKE_S = 0.5  #: how long connect() waits for the board's answer to its identification query (Q)
+
 class AsciiDriveBus:
     """The runtime's client of the LA23 microcontroller, with the interface of
     :class:`helideck.io.drives.DriveBus`.
@@ -703,7 +705,24 @@ class AsciiDriveBus:
             except (serial.SerialException, OSError, ValueError):
                 self._ser = None
                 return False
-        return isinstance(self._transact(encode_command("Q")), Ack)
+        # the identification query is a handshake, not a cyclic exchange: it may wait HANDSHAKE_S for the
+        # answer (an MCU that has just been opened, or a board simulator still starting on a loaded
+        # machine, answers the first line late: the 50 ms cyclic timeout refused a working board, the
+        # characterisation test's failure of issue 15); connect() runs before the control loop starts
+        saved = self.timeout_s
+        self.timeout_s = max(saved, HANDSHAKE_S)
+        try:
+            self._ser.timeout = self._ser.write_timeout = self.timeout_s
+            return isinstance(self._transact(encode_command("Q")), Ack)
+        except Exception:  # noqa: BLE001 - a port that fails here is one that does not answer
+            return False
+        finally:
+            self.timeout_s = saved
+            if self._ser is not None:
+                try:
+                    self._ser.timeout = self._ser.write_timeout = saved
+                except Exception:  # noqa: BLE001
+                    pass
 
     def close(self) -> None:
         if self._ser is not None:

@@ -27,9 +27,14 @@ fails its checks) and every decoded sample is classified before anything may use
   right after a poll that stopped at its bound, a draining backlog, left out). At 50 Hz with the default
   limits a sample may move 2.4 deg and 62 cm in one period: a 20 deg or a 1 m step is rejected
   (REFERENCES section 8, rows A4, A5);
-* ``FROZEN``: the attitude repeats exactly for ``frozen_n`` consecutive samples (a hung sensor repeats
-  its last frame; a live one moves in its last digit with its noise). Under a sample with repeats below
-  that count, nothing is flagged;
+* ``FROZEN``: the attitude repeats exactly for ``frozen_n`` consecutive samples, or for ``stale_s``
+  (receive time from the first of the identical samples, with at least ``FROZEN_MIN_REPEATS`` repeats): a
+  hung sensor repeats its last frame, a live one moves in its last digit with its noise. The time rule
+  makes a freeze as quick to see as a silence (REFERENCES.md A2: within T_stale; at 50 Hz and the default
+  0.1 s, the 6th identical sample). Two healthy frames of the shipped scenario on still water repeat with
+  probability 1.1e-3 (``tests/test_mru_codecs.py``), so five repeats by chance are ~1e-15 per sample, and
+  the two-repeat floor keeps a slow MRU (one sample per ``stale_s``) from being frozen on one repeat.
+  Under those counts nothing is flagged;
 * otherwise ``VALID``.
 
 The decoding and the classification live in the transport-independent :class:`MruInput`; the serial
@@ -90,6 +95,9 @@ _RATE_REFS_N = 8  # the last distinct VALID samples a new sample may be consiste
 RATE_FLOOR_PERIODS = 2
 
 
+FROZEN_MIN_REPEATS = 2  #: repeats (three identical samples) below which the time rule never flags FROZEN
+
+
 @dataclass(frozen=True)
 class Classified:
     sample: AttitudeSample
@@ -139,7 +147,8 @@ class MruInput:
     stale_s : float
         Age [s] past which the last valid sample is no longer used (``STALE``).
     frozen_n : int
-        Identical consecutive samples that make the stream ``FROZEN`` (>= 2).
+        Identical consecutive samples that make the stream ``FROZEN`` (>= 2); identical samples spanning
+        ``stale_s`` (with at least :data:`FROZEN_MIN_REPEATS` repeats) do too.
     max_angle_rad, max_heave_m : float
         Plausibility limits on roll/pitch [rad] and heave [m] (``OUT_OF_RANGE`` beyond).
     max_rate_rad_s : float
@@ -252,7 +261,8 @@ class MruInput:
             verdict = "OUT_OF_RANGE"
             self.counts.out_of_range += 1
             self.counts.rate_rejects += 1
-        elif self._repeat + 1 >= self.frozen_n:
+        elif self._repeat + 1 >= self.frozen_n or (self._repeat >= FROZEN_MIN_REPEATS and self._t_distinct is not None
+                                                   and t_rx - self._t_distinct >= self.stale_s - 1e-9):
             verdict = "FROZEN"
             self.counts.frozen += 1
         else:

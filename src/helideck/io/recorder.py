@@ -28,8 +28,9 @@ the samples not yet written, ``flush_s`` plus one drain period (measured in ``te
 see ``docs/recording.md``).
 
 **Never blocking the loop.** :meth:`Recorder.record` only appends to a bounded ``collections.deque``
-(atomic under the GIL, ~1 us): when the queue is full (a slow disk) or the writer has failed (a full
-disk) the sample is dropped and counted, never waited for. The writer retries a failed disk every
+(atomic under the GIL, ~1 us): when the queue is full (a slow disk) its *oldest* sample is dropped and
+counted to make room (what led up to the present is what an incident review needs: REFERENCES.md C7);
+when the writer has failed (a full disk) the new sample is dropped and counted; nothing is waited for. The writer retries a failed disk every
 ``retry_s`` with a new segment file. Events are not telemetry: :meth:`Recorder.event` writes them
 synchronously through :class:`~helideck.io.eventlog.EventLog` (fsync before it returns); if the disk
 refuses the write, the event is kept in memory in order and retried (``stats["events_pending"]``),
@@ -271,7 +272,7 @@ class Recorder:
     segment_s : float, s
         The open segment file is fsynced at least this often: what a power cut can lose.
     queue_max : int
-        Bound of the sample queue; a full queue drops (and counts) samples.
+        Bound of the sample queue; a full queue drops (and counts) its oldest samples.
     info : mapping, optional
         The run's inputs (design, configuration, ...), stored in ``info.json`` with versions.
     clock : callable
@@ -407,21 +408,30 @@ class Recorder:
         self._chan[name] = ch
 
     def record(self, channel: str, t: float, values: Sequence[float] | np.ndarray) -> bool:
-        """Queue one sample; never blocks. False (and a counted drop) if the queue is full or the
-        writer is failing. Raises :class:`ParameterError` only for an unknown channel or a wrong
+        """Queue one sample; never blocks. False (and a counted drop) if the queue was full (its oldest
+        sample made room for this one) or the writer is failing (this one dropped). Raises :class:`ParameterError` only for an unknown channel or a wrong
         number of values (programming errors, not disk trouble)."""
         ch = self._chan.get(channel)
         if ch is None:
             raise ParameterError("channel", channel, "a channel declared with add_channel")
-        if not self._accepting or len(self._q) >= self._qmax:
+        if not self._accepting:
             self._dropped += 1
             return False
         # a copy: the caller may reuse its array; tolist() keeps every float64 bit
         vals = values.tolist() if type(values) is np.ndarray else tuple(values)
         if len(vals) != len(ch.fields):
             raise ParameterError(f"values of {channel}", f"{len(vals)} values", f"{len(ch.fields)} ({', '.join(ch.fields)})")
+        kept = True
+        if len(self._q) >= self._qmax:  # a slow disk: the oldest sample goes (C7), counted
+            try:
+                self._q.popleft()
+            except IndexError:  # the writer drained the queue meanwhile
+                pass
+            else:
+                self._dropped += 1
+                kept = False
         self._q.append((ch.cid, t, vals))
-        return True
+        return kept
 
     def event(self, code: str, text: str = "", *, t_mono: float | None = None, **fields: Any) -> int:
         """Write an event durably (fsync before return) and return its sequence number.
@@ -580,7 +590,10 @@ class Recorder:
         """Move queued samples into the per-channel buffers (bounded work per call: the GIL is shared)."""
         q, by_id = self._q, self._by_id
         for _ in range(min(len(q), limit)):
-            cid, t, vals = q.popleft()
+            try:
+                cid, t, vals = q.popleft()
+            except IndexError:  # record() dropped the oldest meanwhile (a full queue)
+                break
             ch = by_id[cid]
             ch.ts.append(t)
             ch.vals.append(vals)

@@ -86,6 +86,11 @@ class RuntimeSection(_Strict):
                               "legs may move give a coordinated stop (LOOP_WATCHDOG)")
     max_tick_ms: float | None = Field(None, gt=0.0, description="loop watchdog: a tick longer than this while the legs "
                                       "may move gives a coordinated stop; default half the drives' watchdog")
+    late_window_s: float = Field(10.0, gt=0.0, le=3600.0, description="loop watchdog: the sliding window over which "
+                                 "late periods (> 1.5 T) are counted")
+    max_late_fraction: float = Field(0.001, ge=0.0, le=1.0, description="loop watchdog: more than this fraction of the "
+                                     "window's periods later than 1.5 T while the legs may move (the window's p99.9 "
+                                     "period above 1.5 T, REFERENCES.md A10) gives a coordinated stop; 1 = off")
     fade_s: float | None = Field(None, ge=0.0, le=600.0, description="compensation fade-in; default the scenario's compensation.ramp_s")
     spin_us: float = Field(0.0, ge=0.0, le=2000.0, description="busy-wait this long before each deadline (sleep precision)")
 
@@ -899,6 +904,8 @@ class Runtime:
         mru_now = (0.0, 0.0, 0.0)
         pub_next = 0.0
         over_streak = 0
+        late_t: deque = deque()  # A10: the times of the late periods (> 1.5 T) of moving ticks in the window
+        late_max = int(math.floor(cfg.runtime.max_late_fraction * cfg.runtime.late_window_s / T + 1e-9))
         mru_rejected, mru_rejected_event = 0, -math.inf
         mcfg = cfg.mru
         valid_t: deque = deque()
@@ -1236,11 +1243,20 @@ class Runtime:
                 # move is a coordinated stop (a late loop is a loop the drives cannot trust)
                 over_streak = over_streak + 1 if over else 0
                 # (the legs under command through the tick: moving when it began and when it ended)
-                if state_begin in MOVING_STATES and state in MOVING_STATES and (
-                        over_streak >= cfg.runtime.max_overruns or work > self.max_tick_s):
+                moving = state_begin in MOVING_STATES and state in MOVING_STATES
+                if moving and period > 1.5 * T:
+                    late_t.append(now)
+                while late_t and late_t[0] <= now - cfg.runtime.late_window_s:
+                    late_t.popleft()
+                if moving and (over_streak >= cfg.runtime.max_overruns or work > self.max_tick_s
+                               or (cfg.runtime.max_late_fraction < 1.0 and len(late_t) > late_max)):
                     why = (f"{over_streak} consecutive overruns (limit {cfg.runtime.max_overruns})"
                            if over_streak >= cfg.runtime.max_overruns else
-                           f"a tick took {work * 1e3:.4g} ms (limit {self.max_tick_s * 1e3:.4g} ms)")
+                           f"a tick took {work * 1e3:.4g} ms (limit {self.max_tick_s * 1e3:.4g} ms)"
+                           if work > self.max_tick_s else
+                           f"{len(late_t)} periods over 1.5 T in {cfg.runtime.late_window_s:g} s (limit {late_max}: "
+                           f"runtime.max_late_fraction {cfg.runtime.max_late_fraction:g})")
+                    late_t.clear()  # counted towards this stop: a restart (RESET, HOME, START) begins afresh
                     for e in sup.trip(now, "LOOP_WATCHDOG", f"loop watchdog: {why}: coordinated stop"):
                         rec.event(e.code, e.text, t_mono=e.t, state_from=e.state_from, state_to=e.state_to,
                                   severity=e.severity)

@@ -1,0 +1,583 @@
+"""B9 (REFERENCES.md section 8, docs/fault_table.md): hypothesis stateful tests on the controller and the
+simulated (CiA-402-like) drives.
+
+**Design.** :class:`RuntimeMachine` is a hypothesis ``RuleBasedStateMachine`` over the *whole* runtime
+(:class:`helideck.io.runtime.Runtime`: the supervisor, the control stage, the drive and MRU inputs, the
+control port and its deadman), not over the supervisor alone. ``Runtime.run`` owns its loop, so the loop
+runs in a thread of its own, in lockstep on the virtual clock of :class:`runtime_harness.LockstepRig`
+(the drives' model :class:`helideck.io.drives.LockstepDrives` over ``SimDrives``, the MRU stream
+``ScheduledMru``), and its ``on_tick`` hook hands control back to the state machine after every tick
+the machine asked for: each rule does one thing, then runs the loop a drawn number of ticks; the
+invariants are checked over every tick run so far. Only one of the two threads runs at a time, so an
+example is as deterministic as any lockstep run. The rules (the alphabet):
+
+* operator commands over the signed control port (``START``, ``STOP``, ``HOLD``, ``HOME``, ``RESET``),
+  each with a drawn role (``viewer`` may only STOP, B6), and the engineer's ``SETPOINT`` (α, β, z,
+  duration; the runtime refuses the ones it must);
+* shortcuts that are sequences of those commands (HOME, wait for READY, START), so that the moving
+  states are reached often;
+* a drive fault injected on an axis, and its cause cleared; a drive power-cycled while the runtime is
+  in FAULT (see *known bugs*: without it a drive fault could never be cleared in lockstep);
+* lost drive answers or a dead link on an axis for ``n`` exchanges (``LockstepDrives.lose``);
+* an MRU silence window (no datagram reaches the runtime: the datagrams due in it are skipped, as
+  ``FaultPlan.silent`` does);
+* console lease loss: the console's keepalive (a STATUS poll every 50 ms) stops (the runtime's deadman,
+  ``runtime.deadman_s``), or the console sends HOLD; and the console coming back;
+* plain waiting.
+
+**The invariants** (checked after every rule, over every tick of the loop). A *motion command* is a
+set-point that reaches a drive (its set-point register changes) while that drive's control word enables
+it without a quick stop (a drive that is disabled or quick-stopping does not follow its set-point: in
+QUICK_STOP and OFF/FAULT the runtime's command follows the measured legs, which is not a motion
+command). The moving states are :data:`helideck.control.supervisor.MOVING_STATES` (HOMING, READY,
+COMPENSATING, HOLD and SETPOINT: the design also moves in HOMING, SETPOINT, HOLD's braking and its ramp
+to neutral, so B9's "COMPENSATING only" is adapted to them).
+
+(i) A motion command only while the supervisor is in a moving state, not latched, and every drive's last
+    answer (what the runtime read that tick; a missed answer within ``drives.max_missed`` keeps the one
+    before) reports it enabled and not faulted; and while the supervisor is latched or not in a moving
+    state, the control word the runtime writes never enables a drive without a quick stop.
+(ii) After a STOP (it latches, from any role, in any state) or any latching fault, no moving state until
+    RESET, then HOME, then START, in that order: a state leaves QUICK_STOP/FAULT only for OFF and only
+    after an operator's RESET since the latch; HOMING is entered only in the tick of an operator's HOME,
+    COMPENSATING only in the tick of an operator's START (``mru_recovery = "rearm"``), SETPOINT only in
+    the tick of an engineer's SETPOINT, READY only from HOMING. A START while latched is refused, the
+    event log says so (``START_IGNORED`` "... (reset first)" in that tick) and so does its signed answer.
+    From the latch on the legs come to rest within the drives' quick stop (0.25 s allowed) and stay at
+    rest until the next HOMING.
+(iii) Outside a stop (modes QUICK_STOP, DISABLED), the commanded set-points' speed is at most
+    ``v_max (1 + 1e-9)`` in every tick; where the runtime limits the acceleration (its ramps: HOMING,
+    HOLD_POSITION, which brakes, and RAMP_NEUTRAL, entered from any of them or from TRACK or SETPOINT),
+    the second difference is at most ``a_max T^2 (1 + 1e-9)``. ``v_max``, ``a_max`` and ``T`` are the
+    runtime's (``rt.v_max``, ``rt.a_max``, ``rt.T``).
+(iv) A drive's fault is cleared, in the drives' model's own cycle, only on a rising edge of its
+    fault-reset bit with the cause gone (and such an edge does clear it); the runtime raises the bit only
+    in the tick of an operator's RESET while latched or with a drive fault reported (a RESET while
+    compensating touches nothing).
+(lease) While COMPENSATING or on a SETPOINT, the last authenticated control message is never older
+    than ``runtime.deadman_s``: a lost console gives HOLD (it never resumes on its own, by (ii)).
+
+:class:`DriveModelMachine` is a second, smaller machine over the drives' model alone (random control
+words, set-points, heartbeats or their absence, injected faults): (iv) there in random sequences of
+the bits themselves, which the runtime never produces (it raises the reset bit for one write only).
+
+**Known bugs** (found by these machines; each has a strict-xfail reproducer at the end of the module,
+and the invariants above leave out exactly what they break, no more):
+
+* F1: the runtime's fault-reset pulse never reaches the drives: in the tick of a RESET it writes
+  ``enable=False, fault_reset=True`` and then, in the same tick, its output stage rewrites the control
+  word (``ctrl_word = None``), so a drive that samples its control word cyclically never sees the bit
+  high; the drive stays faulted and the supervisor's RESET is refused 0.5 s later. (Hence the
+  power-cycle rule above.)
+* F2: in TRACK the command is speed-clamped only; its second difference reaches tens of ``a_max T^2``
+  in a plain compensating run (the reference jumps), so (iii)'s acceleration bound is not asserted in
+  TRACK. F3: the same on entering TRACK or SETPOINT while HOLD still brakes (the fade-in and the
+  set-point trajectory start from zero velocity). F7: a SETPOINT's quintic is checked against the speed
+  limit only, not against ``a_max``.
+* F4: on HOME from OFF the runtime enables the drives and starts the homing ramp in the same tick,
+  before any drive reports enabled; (i) allows that for the first two ticks of HOMING only.
+* F5: HOMING entered while the command moves (HOME from an operator HOLD that still brakes, or from a
+  SETPOINT on its way) resets the command to the measured legs and its velocity to zero: a set-point
+  step of several ``v_max T`` and a second difference of ~200 ``a_max T^2``; (iii) leaves out the tick
+  that enters HOMING and the next.
+
+``HELIDECK_B9_EXAMPLES`` (an integer) sets the runtime machine's number of examples (default 12, about
+35 s on a loaded two-core machine); ``HELIDECK_B9_STEPS`` its steps per example (default 24).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import socket
+import tempfile
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, settings
+from hypothesis import strategies as st
+from hypothesis.stateful import RuleBasedStateMachine, invariant, precondition, rule
+
+from helideck.control.supervisor import MOVING_STATES, State
+from helideck.io.control_msg import MAX_ANSWER, ClientSession, verify
+from helideck.io.drives import CONTROL, HR, from_regs
+from helideck.io.runtime import VirtualClock
+from runtime_harness import LockstepRig, config, free_port
+
+MOVING = {s.value for s in MOVING_STATES}
+LATCH_STATES = {"QUICK_STOP", "FAULT"}
+STOP_MODES = {"QUICK_STOP", "DISABLED"}
+RAMP_MODES = {"HOMING", "HOLD_POSITION", "RAMP_NEUTRAL"}  # the runtime's acceleration-limited commands
+OPERATOR = {"operator", "engineer"}  # the roles that may HOME, START, HOLD, RESET (control_msg.ROLE_OF_COMMAND)
+TOL = 1e-9
+REST_S = 0.25  # the legs at rest within this after a latch (drives' quick stop: v_max / a_max = 33 ms)
+DEADMAN_S = 0.5
+KEEPALIVE_TICKS = 10  # the console's STATUS poll: every 50 ms at 200 Hz
+ENABLE_LAG_TICKS = 1  # F4: the ticks the runtime commands before the drives' answer shows the enable
+
+
+def _word_moves(word: int) -> bool:
+    """A control word with which a drive follows its set-point: enabled, no quick stop."""
+    return bool(word & CONTROL["ENABLE"]) and not (word & CONTROL["QUICK_STOP"])
+
+
+# ------------------------------------------------------------------------------------ the MRU's silence
+class SilenceableMru:
+    """The lockstep MRU with silence windows drawn while the run goes on: while silent, the datagrams that
+    fall due are skipped unread (never delivered, as ``FaultPlan.silent`` leaves them out)."""
+
+    def __init__(self, inner) -> None:
+        self.inner = inner
+        self.silent_until = -math.inf
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+    def poll(self, now: float):
+        if now < self.silent_until:
+            m = self.inner
+            while m._i < len(m._sched) and m.t0 + (m._sched[m._i][0] - m._base) <= now:
+                m._i += 1
+            return []
+        return self.inner.poll(now)
+
+    def current(self, now: float):
+        return self.inner.current(now)
+
+
+# ------------------------------------------------------------------------------------ one tick, as seen
+@dataclass
+class Tick:
+    k: int
+    t: float  # virtual time of the tick (the runtime's ``now``)
+    state: str
+    mode: str
+    latched: bool
+    sp: np.ndarray  # the set-points the runtime sent this tick
+    sp_reg: np.ndarray  # the drives' set-point registers after the exchange [um]
+    ctrl_reg: tuple  # the drives' control words after the tick
+    rep_enabled: tuple  # the drives' last answers, as the runtime read them this tick
+    rep_fault: tuple
+    vel: np.ndarray  # the drives' model: velocities after the tick
+    msgs: list = field(default_factory=list)  # (cmd, role, sid, ctr) read by the runtime this tick
+    words: list = field(default_factory=list)  # the control words the runtime wrote this tick (kwargs)
+
+
+class Lockstep:
+    """The runtime in a thread, run tick by tick on the virtual clock: :meth:`step` runs ``n`` ticks
+    and returns when the loop waits in its ``on_tick`` hook."""
+
+    def __init__(self, folder: Path, *, offset_m: float = 0.0, duration_s: float = 60.0) -> None:
+        self.port = free_port()
+        cfg = config(folder, runtime={"commands": [], "control_port": self.port, "deadman_s": DEADMAN_S},
+                     record={"enabled": False})
+        # a VirtualClock passed in: the drives' model steps 5 ms (one step a tick; the plain lockstep rig
+        # steps 1 ms, five times the work, for a servo that follows each set-point within 5 ms either way)
+        self.rig = rig = LockstepRig(folder, cfg=cfg, duration_s=duration_s, drives_offset_m=offset_m,
+                                     clock=VirtualClock())
+        self.rt, self.sd, self.bus = rig.rt, rig.sd, rig.bus
+        self.mru = SilenceableMru(rig.rx)
+        rig.rt._mru = self.mru
+        self.ticks: list[Tick] = []
+        self.events: list[dict] = []  # the runtime's event log, in order (every event, seq checked)
+        self.answers: dict = {}  # (sid, ctr) -> signed answer
+        self.edge_violations: list = []  # (iv) in the drives' model's cycle
+        self.resets_seen = 0
+        self._outbox: list = []  # datagrams sent, read by the runtime's next tick
+        self._words: list = []
+        self._last_answer = [None, None, None]  # the drives' last answered status
+        self._rep = ((False,) * 3, (False,) * 3)
+        self._ctrl_seen = [0, 0, 0]
+        self.console_alive = True
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._sock.bind(("127.0.0.1", 0))
+        self._sock.setblocking(False)
+        self._sess = {r: ClientSession(rig.key, f"b9-{r}", r) for r in ("viewer", "operator", "engineer")}
+        self._wrap_drives()
+        rig.each_tick.append(self._on_tick)
+        self._left = 1
+        self._go, self._done = threading.Semaphore(0), threading.Semaphore(0)
+        self.error: BaseException | None = None
+        self.finished = False
+        self._th = threading.Thread(target=self._run, name="b9-runtime", daemon=True)
+        self._th.start()
+        self._wait()
+
+    # -------------------------------------------------------------------------------- instrumentation
+    def _wrap_drives(self) -> None:
+        bus, sd = self.bus, self.sd
+        cycle, control, tick = bus.cycle, bus.control, sd._tick
+
+        def cycle_(positions_m):
+            self._rep = (tuple(bool(s and s.enabled) for s in self._last_answer),
+                         tuple(bool(s and s.fault) for s in self._last_answer))
+            self._sp = np.array(positions_m, float)
+            out = cycle(positions_m)
+            for i, (ok, s) in enumerate(out):
+                if ok and s is not None:
+                    self._last_answer[i] = s
+            return out
+
+        def control_(**kw):
+            self._words.append(dict(kw))
+            return control(**kw)
+
+        def tick_(now):  # (iv): a fault goes away only on a rising edge of the reset bit, the cause gone
+            pre = sd.fault.copy()
+            words = [int(sd._get_hr(i, HR["CONTROL"])[0]) for i in range(3)]
+            cause = sd._inject.copy()
+            tick(now)
+            for i in range(3):
+                edge = bool(words[i] & CONTROL["FAULT_RESET"]) and not (self._ctrl_seen[i] & CONTROL["FAULT_RESET"])
+                if pre[i] and not sd.fault[i] and not (edge and not cause[i]):
+                    self.edge_violations.append((now, i, "cleared without a rising edge", words[i], self._ctrl_seen[i]))
+                if pre[i] and sd.fault[i] and edge and not cause[i]:
+                    self.edge_violations.append((now, i, "a rising edge with the cause gone did not clear it",
+                                                 words[i], self._ctrl_seen[i]))
+                if edge and pre[i]:
+                    self.resets_seen += 1
+                self._ctrl_seen[i] = words[i]
+
+        bus.cycle, bus.control, sd._tick = cycle_, control_, tick_
+
+    def _on_tick(self, rig) -> None:
+        rt, sd = self.rt, self.sd
+        now = rig.clock.now()
+        k = len(self.ticks)
+        msgs, self._outbox = self._outbox, []
+        words, self._words = self._words, []
+        self.ticks.append(Tick(
+            k=k, t=now, state=rt.sup.state.value, mode=rt.sup.mode(now).value, latched=rt.sup.latched,
+            sp=self._sp.copy(), sp_reg=np.array([from_regs(*sd._get_hr(i, HR["SETPOINT_UM"], 2)) for i in range(3)]),
+            ctrl_reg=tuple(int(sd._get_hr(i, HR["CONTROL"])[0]) for i in range(3)), rep_enabled=self._rep[0],
+            rep_fault=self._rep[1], vel=sd.vel.copy(), msgs=msgs, words=words))
+        last = self.events[-1]["seq"] if self.events else 0
+        self.events.extend(e for e in list(rt.events) if e["seq"] > last)
+        if self.console_alive and k % KEEPALIVE_TICKS == 0:
+            self.send("STATUS", "viewer")
+        self._left -= 1
+        if self._left <= 0:
+            self._done.release()
+            self._go.acquire()
+
+    # -------------------------------------------------------------------------------- the thread
+    def _run(self) -> None:
+        try:
+            self.rig.run()
+        except BaseException as exc:  # noqa: BLE001 - reported by step()
+            self.error = exc
+        finally:
+            self.finished = True
+            self._done.release()
+
+    def _wait(self) -> None:
+        if not self._done.acquire(timeout=120.0):
+            raise AssertionError("the runtime thread did not come back within 120 s")
+        if self.error is not None:
+            raise AssertionError(f"the runtime failed: {self.error!r}") from self.error
+
+    def step(self, n: int) -> None:
+        if self.finished:
+            raise AssertionError("the run ended early (its duration)")
+        self._left = int(n)
+        self._go.release()
+        self._wait()
+        self._drain_answers()
+
+    def step_until(self, pred, max_ticks: int) -> None:
+        for _ in range(max_ticks):
+            if pred(self):
+                return
+            self.step(1)
+
+    def close(self) -> None:
+        if not self.finished:
+            self.rt.request_exit()
+            self._left = 1 << 30
+            self._go.release()
+        self._th.join(60.0)
+        self._sock.close()
+
+    # -------------------------------------------------------------------------------- the operator
+    def send(self, cmd: str, role: str = "operator", **fields) -> tuple:
+        s = self._sess[role]
+        self._sock.sendto(s.message(cmd, **fields), ("127.0.0.1", self.port))
+        key = (cmd, role, s.sid, s.ctr)
+        self._outbox.append(key)
+        return key
+
+    def _drain_answers(self) -> None:
+        while True:
+            try:
+                d = self._sock.recv(65536)
+            except (BlockingIOError, InterruptedError):
+                return
+            import json
+
+            a = json.loads(verify(self.rig.key, d, max_body=MAX_ANSWER))
+            self.answers[(a.get("sid"), a.get("ctr"))] = a
+
+    @property
+    def state(self) -> str:
+        return self.rt.sup.state.value
+
+
+# ------------------------------------------------------------------------------------ the runtime machine
+ROLES = st.sampled_from(["operator", "operator", "operator", "engineer", "viewer"])
+TICKS = st.integers(1, 60)
+
+
+class RuntimeMachine(RuleBasedStateMachine):
+    def __init__(self) -> None:
+        super().__init__()
+        self.dir = Path(tempfile.mkdtemp(prefix="b9-"))
+        self.ls = Lockstep(self.dir, offset_m=0.02)
+        rt = self.ls.rt
+        self.T, self.v_max, self.a_max = rt.T, rt.v_max, rt.a_max
+        self.z_home, self.ranges = rt.z_home, rt.setpoint_ranges
+        self.cur = {"i": 0, "ii": 0, "iii": 0, "iv": 0, "lease": 0, "events": 0}
+        # (ii)'s model, from the ticks seen
+        self.latch_since: int | None = None  # the tick the current latch began
+        self.reset_since_latch = False
+        self.rest_from: float | None = -math.inf  # the legs must be at rest from this time until HOMING
+        self.t_msg = -math.inf  # the last tick an authenticated message was read
+        self.start_while_latched: list = []  # (tick, key)
+        self.enable_at = [-10 ** 9] * 3  # the tick a drive's control word last became a moving one
+
+    def teardown(self) -> None:
+        self.ls.close()
+        shutil.rmtree(self.dir, ignore_errors=True)
+
+    # -------------------------------------------------------------------------------- rules
+    @rule(cmd=st.sampled_from(["START", "STOP", "HOLD", "HOME", "RESET"]), role=ROLES, n=TICKS)
+    def command(self, cmd, role, n):
+        self.ls.send(cmd, role)
+        self.ls.step(n)
+
+    @rule(a=st.floats(-0.8, 0.8), b=st.floats(-0.8, 0.8), dz=st.floats(-0.05, 0.05), dur=st.floats(0.2, 2.5),
+          role=st.sampled_from(["engineer", "engineer", "operator"]), n=TICKS)
+    def setpoint(self, a, b, dz, dur, role, n):
+        r = self.ranges
+        self.ls.send("SETPOINT", role, alpha_rad=a * r["alpha_max_rad"], beta_rad=b * r["beta_max_rad"],
+                     z_m=self.z_home + dz, duration_s=dur)
+        self.ls.step(n)
+
+    @rule(n=TICKS)
+    def home_then_start(self, n):
+        """HOME, wait for READY (at most 3 s), START: the way to the moving states."""
+        self.ls.send("HOME")
+        self.ls.step(1)
+        self.ls.step_until(lambda ls: ls.state != "HOMING", 600)
+        self.ls.send("START")
+        self.ls.step(n)
+
+    @rule(n=TICKS)
+    def reset_home_start(self, n):
+        """RESET, wait for OFF (at most 1 s), then HOME and START as above."""
+        self.ls.send("RESET")
+        self.ls.step(1)
+        self.ls.step_until(lambda ls: ls.state not in LATCH_STATES, 200)
+        self.home_then_start(n)
+
+    @rule(axis=st.integers(0, 2), n=TICKS)
+    def drive_fault(self, axis, n):
+        self.ls.sd.inject_fault(axis)
+        self.ls.step(n)
+
+    @rule(axis=st.integers(0, 2), n=TICKS)
+    def drive_fault_cause_gone(self, axis, n):
+        self.ls.sd.clear_fault_injection(axis)
+        self.ls.step(n)
+
+    @precondition(lambda self: self.ls.state == "FAULT" and self.ls.sd.fault.any())
+    @rule(n=TICKS)
+    def power_cycle_faulted_drives(self, n):
+        """A maintainer switches the faulted drives off and on (their causes removed): the only way out
+        of a drive fault while F1 stands. Outside the drives' cycle, so (iv) does not see it as a reset."""
+        sd = self.ls.sd
+        for i in np.flatnonzero(sd.fault):
+            sd.clear_fault_injection(int(i))
+            sd.fault[i] = 0
+        self.ls.step(n)
+
+    @rule(axis=st.integers(0, 2), lost=st.integers(1, 40), request=st.booleans(), n=TICKS)
+    def drive_answers_lost(self, axis, lost, request, n):
+        self.ls.bus.lose(axis, lost, request=request)
+        self.ls.step(n)
+
+    @rule(s=st.floats(0.05, 1.5), n=TICKS)
+    def mru_silence(self, s, n):
+        self.ls.mru.silent_until = self.ls.rig.clock.now() + s
+        self.ls.step(n)
+
+    @rule(alive=st.booleans(), n=st.integers(1, 200))
+    def console(self, alive, n):
+        """The console's keepalive stops (its lease is lost: the deadman) or comes back."""
+        self.ls.console_alive = alive
+        self.ls.step(n)
+
+    @rule(c1=st.sampled_from(["START", "STOP", "HOLD", "HOME", "RESET"]), r1=ROLES,
+          c2=st.sampled_from(["START", "STOP", "HOLD", "HOME", "RESET"]), r2=ROLES, n=TICKS)
+    def two_clients_at_once(self, c1, r1, c2, r2, n):
+        """Two clients' commands read in the same tick."""
+        self.ls.send(c1, r1)
+        self.ls.send(c2, r2)
+        self.ls.step(n)
+
+    @rule(n=st.integers(1, 200))
+    def wait(self, n):
+        self.ls.step(n)
+
+    # -------------------------------------------------------------------------------- helpers
+    def _new(self, name: str) -> list:
+        ticks = self.ls.ticks
+        i = self.cur[name]
+        self.cur[name] = len(ticks)
+        return ticks[i:]
+
+    def _prev(self, k: int) -> Tick | None:
+        return self.ls.ticks[k - 1] if k > 0 else None
+
+    @staticmethod
+    def _delivered(tk: Tick, cmd: str, roles=OPERATOR) -> bool:
+        return any(c == cmd and r in roles for c, r, _, _ in tk.msgs)
+
+    # -------------------------------------------------------------------------------- invariants
+    @invariant()
+    def i_motion_commands_only_when_moving_and_enabled(self):
+        for tk in self._new("i"):
+            p = self._prev(tk.k)
+            for j in range(3):
+                if _word_moves(tk.ctrl_reg[j]) and not (p is not None and _word_moves(p.ctrl_reg[j])):
+                    self.enable_at[j] = tk.k
+            # the control word written while latched or not moving never lets a drive follow
+            if tk.latched or tk.state not in MOVING:
+                for w in tk.words:
+                    assert not (w.get("enable") and not w.get("quick_stop")), (tk.k, tk.state, w)
+            if p is None:
+                continue
+            for j in range(3):
+                moved = tk.sp_reg[j] != p.sp_reg[j]
+                if not (moved and _word_moves(tk.ctrl_reg[j])):
+                    continue
+                assert tk.state in MOVING and not tk.latched, (tk.k, tk.state, j, "motion command while not moving")
+                ok = all(tk.rep_enabled) and not any(tk.rep_fault)
+                # F4: the homing ramp starts before the drives acknowledge the enable (two exchanges)
+                lag = tk.state == "HOMING" and all(tk.k - e <= ENABLE_LAG_TICKS for e, en in
+                                                   zip(self.enable_at, tk.rep_enabled) if not en)
+                assert ok or lag, (tk.k, tk.state, j, tk.rep_enabled, tk.rep_fault, self.enable_at,
+                                   "motion command to drives that do not all report enabled")
+
+    @invariant()
+    def ii_after_a_stop_nothing_moves_until_reset_home_start(self):
+        ticks = self.ls.ticks
+        for tk in self._new("ii"):
+            p = self._prev(tk.k)
+            ps = p.state if p is not None else None
+            if tk.k == 0:
+                assert tk.state == "OFF" and not tk.latched
+            stop_reset = self._delivered(tk, "STOP", roles={"viewer", "operator", "engineer"})
+            if stop_reset:  # F8: an operator's RESET read in the same tick clears the STOP's latch at once
+                stop_reset = self._delivered(tk, "RESET") and tk.state == "OFF" and not tk.latched
+                assert stop_reset or (tk.latched and tk.state in LATCH_STATES), (tk.k, tk.state, "a STOP did not latch")
+            if tk.latched and (p is None or not p.latched):
+                self.latch_since, self.reset_since_latch = tk.k, False
+            if tk.state not in MOVING and p is not None and ps in MOVING:
+                self.rest_from = tk.t + REST_S
+            if tk.latched:
+                assert tk.state in LATCH_STATES, (tk.k, tk.state, "latched in a moving state")
+            if self.latch_since is not None and self._delivered(tk, "RESET"):
+                self.reset_since_latch = True
+            if p is not None and p.latched and self._delivered(tk, "START"):
+                for key in tk.msgs:
+                    if key[0] == "START" and key[1] in OPERATOR:
+                        self.start_while_latched.append((tk.k, key))
+            if ps in LATCH_STATES and tk.state not in LATCH_STATES:
+                assert tk.state == "OFF" and self.reset_since_latch, (tk.k, ps, tk.state, "left a stop without RESET")
+            if p is not None and tk.state != ps:
+                if tk.state == "HOMING":
+                    assert self._delivered(tk, "HOME") and ps in ("OFF", "READY", "SETPOINT", "HOLD"), (tk.k, ps)
+                elif tk.state == "COMPENSATING":
+                    assert self._delivered(tk, "START") and ps in ("READY", "SETPOINT", "HOLD"), (tk.k, ps)
+                elif tk.state == "SETPOINT":
+                    assert self._delivered(tk, "SETPOINT", {"engineer"}) and ps in ("READY", "HOLD"), (tk.k, ps)
+                elif tk.state == "READY":
+                    assert ps == "HOMING", (tk.k, ps)
+                elif tk.state == "HOLD":
+                    assert ps in ("COMPENSATING", "SETPOINT"), (tk.k, ps)
+                elif tk.state == "OFF":
+                    assert ps in LATCH_STATES or stop_reset, (tk.k, ps)
+            # the legs: at rest within the quick stop after a latch, and until the next HOMING
+            if tk.state in MOVING:
+                self.rest_from = None
+            elif self.rest_from is not None and tk.t >= self.rest_from:
+                assert np.max(np.abs(tk.vel)) < 1e-6, (tk.k, tk.state, tk.vel, "legs moving after a stop")
+        # a START while latched: refused, in the event log and in its answer
+        left = []
+        for k, key in self.start_while_latched:
+            tk = ticks[k]
+            evs = [e for e in self.ls.events if e["t"] == tk.t and e["code"] == "START_IGNORED"]
+            assert evs and all("reset first" in e["text"] for e in evs), (k, [e["code"] for e in self.ls.events
+                                                                               if e["t"] == tk.t])
+            a = self.ls.answers.get((key[2], key[3]))
+            if a is None:
+                left.append((k, key))  # answered at the end of that tick: read with the next step
+                continue
+            assert a["ok"] is False and "reset first" in a["error"], a
+        self.start_while_latched = left
+
+    @invariant()
+    def iii_commanded_speed_and_acceleration_within_limits(self):
+        ticks = self.ls.ticks
+        vT, aT2 = self.v_max * self.T * (1 + TOL), self.a_max * self.T ** 2 * (1 + TOL)
+        for tk in self._new("iii"):
+            k = tk.k
+            if k < 2:
+                continue
+            m2, m1, m0 = ticks[k - 2].mode, ticks[k - 1].mode, tk.mode
+            # F5: entering HOMING resets the command to the measured legs (left out: the entry, the next)
+            homing_entry = (m0 == "HOMING" and m1 not in {"HOMING"} | STOP_MODES) or \
+                           (m1 == "HOMING" and m2 not in {"HOMING"} | STOP_MODES)
+            if m0 in STOP_MODES or m1 in STOP_MODES or homing_entry:
+                continue
+            d1 = tk.sp - ticks[k - 1].sp
+            assert np.max(np.abs(d1)) <= vT, (k, m1, m0, d1 / self.T, "commanded speed above v_max")
+            if m0 in RAMP_MODES and m1 in RAMP_MODES and m2 not in STOP_MODES:
+                d2 = tk.sp - 2 * ticks[k - 1].sp + ticks[k - 2].sp
+                assert np.max(np.abs(d2)) <= aT2, (k, m2, m1, m0, d2 / self.T ** 2, "second difference above a_max T^2")
+
+    @invariant()
+    def iv_fault_reset_only_on_a_rising_edge(self):
+        assert not self.ls.edge_violations, self.ls.edge_violations[:3]
+        for tk in self._new("iv"):
+            p = self._prev(tk.k)
+            resets = [w for w in tk.words if w.get("fault_reset")]
+            if resets:
+                assert self._delivered(tk, "RESET"), (tk.k, "fault reset without an operator's RESET")
+                assert (p is not None and p.latched) or tk.latched or any(tk.rep_fault), \
+                    (tk.k, tk.state, "fault reset outside a stop")
+
+    @invariant()
+    def lease_loss_holds_within_the_deadman(self):
+        for tk in self._new("lease"):
+            if tk.msgs:
+                self.t_msg = tk.t
+            if tk.state in ("COMPENSATING", "SETPOINT"):
+                assert tk.t - self.t_msg <= DEADMAN_S + TOL, (tk.k, tk.state, tk.t - self.t_msg, "no HOLD after the deadman")
+
+    @invariant()
+    def the_event_log_has_no_gap(self):
+        seqs = [e["seq"] for e in self.ls.events[max(self.cur["events"] - 1, 0):]]
+        assert all(b == a + 1 for a, b in zip(seqs, seqs[1:])), "events missed between two ticks"
+        self.cur["events"] = len(self.ls.events)
+
+
+_EXAMPLES = int(os.environ.get("HELIDECK_B9_EXAMPLES", "12"))
+_STEPS = int(os.environ.get("HELIDECK_B9_STEPS", "24"))
+RuntimeMachine.TestCase.settings = settings(max_examples=_EXAMPLES, stateful_step_count=_STEPS, deadline=None,
+                                            database=None, suppress_health_check=list(HealthCheck))
+test_runtime_stateful = RuntimeMachine.TestCase
