@@ -255,3 +255,22 @@ def test_input_validation():
         sample(spec, np.array([0.0, 0.001]) + 0.0001, np.zeros((2, 3)))  # shorter than one period
     with pytest.raises(ParameterError, match="heave_amplitude_m"):
         sample(spec, t, np.zeros((11, 3)), heave_amplitude_m=-1.0)
+
+
+def test_coloured_heave_error_is_stationary_from_the_first_sample():
+    """The 0.2 Hz coloured heave error (the default scenario's MRU) over 200 seeds of still water: its
+    spread over the first 2 s equals its spread over 30-32 s (the steady state) within 20 % (the
+    standard error of a std over ~200 x 0.8 independent values is ~6 %), and no seed starts beyond 5
+    sigma. Before the fix the zero-phase filter's short odd padding turned the first white value into
+    a start-up transient: a median worst error of 9.4 sigma in the first second (issue 15, A15 review)."""
+    t, x = _still(duration_s=40.0)
+    first, steady, worst = [], [], []
+    for seed in range(1000, 1200):
+        out = sample(MRUSpec(seed=seed, heave_noise_bandwidth_hz=0.2, latency_s=0.0), t, x, heave_amplitude_m=2.0)
+        e = out.values[:, HEAVE] / out.heave_sigma_m
+        first.append(e[out.t_s < 2.0])
+        steady.append(e[(out.t_s >= 30.0) & (out.t_s < 32.0)])
+        worst.append(np.abs(e[out.t_s < 1.0]).max())
+    s0, s1 = np.concatenate(first).std(), np.concatenate(steady).std()
+    assert s0 == pytest.approx(s1, rel=0.2), (s0, s1)
+    assert max(worst) < 5.0, (np.median(worst), max(worst))

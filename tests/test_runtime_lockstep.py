@@ -922,3 +922,50 @@ def test_a_drive_fault_resets_only_on_a_rising_edge(tmp_path):
     bus.control(enable=False, fault_reset=True)  # ... and high again: the edge resets it
     clk.advance(0.005)
     assert not any(s.fault for _, s in bus.cycle([0.6] * 3))
+
+
+# ------------------------------------------------------------------------------------------ the recorder's disk
+def test_a_stuck_disk_never_holds_the_loop_and_its_drops_are_an_alarm(tmp_path):
+    """A14/C7: the recorder's disk hangs on every telemetry write (a stuck or badly throttled disk) for
+    a 6 s run, with a queue of 400 samples: every tick runs, and the drives receive exactly the commands
+    of the same run on a good disk (the loop never waits for the disk); the telemetry that does not fit
+    is dropped and counted; RECORDER_TROUBLE reports it within a second of the overflow, once (its
+    10 s rate limit is the same rule as MRU_REJECTED's, tested above); the events are all written
+    (they bypass the telemetry queue)."""
+    import threading
+
+    from helideck.io.recorder import Recorder, SegmentIO, open_recording
+
+    class Stuck(SegmentIO):
+        def __init__(self):
+            self.release = threading.Event()
+
+        def write(self, fd, data):
+            self.release.wait(60.0)
+            super().write(fd, data)
+
+    runs = {}
+    for name, io in (("good", SegmentIO()), ("stuck", Stuck())):
+        d = tmp_path / name
+        d.mkdir()
+        rig = LockstepRig(d, duration_s=6.0)
+        # (the good disk's queue is the default: a lockstep run outpaces real time, and the writer's)
+        rig.rt._rec = Recorder(d / "rec", queue_max=400 if name == "stuck" else 20000, io=io, clock=rig.clock.now)
+        pos = []
+        rig.each_tick.append(lambda r: pos.append(r.sd.target.copy()))
+        if name == "stuck":
+            rig.at(5.5, lambda r: io.release.set())  # the disk back before the end: the run closes its files
+        s = rig.run()
+        runs[name] = (s, np.array(pos), open_recording(d / "rec"), rig.rt._rec.stats)
+    (sg, pg, rg, stg), (sb, pb, rb, stb) = runs["good"], runs["stuck"]
+    assert sg["ticks"] == sb["ticks"] and sb["state"] == sg["state"] == "COMPENSATING"
+    assert pg.shape == pb.shape and np.array_equal(pg, pb)
+    cg = [(e["code"], e["t_mono"]) for e in rg.events if e["code"] not in ("RUNTIME_END",)]
+    cb = [(e["code"], e["t_mono"]) for e in rb.events if e["code"] not in ("RUNTIME_END", "RECORDER_TROUBLE")]
+    assert not [e for e in rg.events if e["code"] == "RECORDER_TROUBLE"], [e for e in rg.events if e["code"] == "RECORDER_TROUBLE"]
+    assert cg == cb
+    assert stg["dropped"] == 0 and stb["dropped"] > 2000, (stg, stb)
+    trouble = [e for e in rb.events if e["code"] == "RECORDER_TROUBLE"]
+    assert len(trouble) == 1, [(e["t_mono"], e["text"]) for e in trouble]
+    assert trouble[0]["dropped"] > 0 and trouble[0]["t_mono"] - rb.events[0]["t_mono"] < 2.5, trouble
+    assert not [e for e in rg.events if e["code"] == "RECORDER_TROUBLE"]

@@ -29,10 +29,9 @@ What is asserted (one 16 s run shared by the tests; the numbers measured in it):
 
 1. the commanded legs never leave the soft band (no overshoot) and reach both of its edges to within
    1 mm (3.0500008-5.3499578 m; two saturation episodes, 9.50-9.99 s and 13.18-14.40 s). The measured
-   legs stay within the hard stroke (3.050001-5.349957 m against 2.95-5.45 m). That no command
-   overshot in *this* run does not hold in every rough sea:
-   ``test_bug_reference_overshoots_the_soft_limit_between_nodes`` (a strict xfail) shows the
-   compensator's reference 7.3 mm beyond the soft limit;
+   legs stay within the hard stroke (3.050001-5.349957 m against 2.95-5.45 m). In another rough sea
+   the compensator's reference, extrapolated between MRU samples, went 7.3 mm beyond the soft limit
+   before it was clamped to the band: ``test_reference_stays_inside_the_soft_band_between_nodes``;
 2. every set-point step is within the no-load speed: ``|dLcmd/dt| <= v_max`` = 1 m/s, reached on the
    approach to the limits as everywhere. The second difference is *not* bounded in TRACK, so it is not
    asserted. On the approaches (the 0.5 s before each arrival) it reached 1.1e-3 and 1.7e-3 m, 9 and
@@ -198,14 +197,13 @@ def test_commanded_legs_saturate_at_the_soft_limits_without_overshoot(run):
     assert len(_episodes(run.t, (d <= NEAR_M).any(axis=1))) >= 2  # saturated more than once
 
 
-@pytest.mark.xfail(strict=True, reason="bug (A15): OnlineCompensator.reference() extrapolates the last node along "
-                   "its rates (L + v dt, up to two MRU periods) without keeping the result inside the soft band; a leg "
-                   "that the attitude drives towards a limit while another leg pins the height at it passes the soft "
-                   "limit between two nodes (7.3 mm here; in a 36 s lockstep run of this sea the commanded legs "
-                   "reached 3.9 mm beyond it)")
-def test_bug_reference_overshoots_the_soft_limit_between_nodes(run):
+def test_reference_stays_inside_the_soft_band_between_nodes(run):
     """The runtime's compensator (its own spec), fed the default scenario's samples at Hs 5 m, seed 1, and
-    read at the runtime's 200 Hz ticks as the runtime reads it: the reference stays inside the soft band."""
+    read at the runtime's 200 Hz ticks as the runtime reads it: the reference stays inside the soft band.
+    (Before the fix, ``reference()`` extrapolated the last node along its rates without the band, and a
+    leg the attitude drove towards a limit while another pinned the height at it passed the limit by
+    7.3 mm between two nodes; in a 36 s lockstep run of this sea the commanded legs reached 3.9 mm
+    beyond it.)"""
     from helideck.control.compensation import OnlineCompensator
     from helideck.io.runtime import scenario_mru_samples
     from helideck.studies.scenario import load_shipped_scenario
@@ -268,7 +266,8 @@ def test_warn_stroke_precedes_every_saturation_once_per_crossing(run):
     wf = run.warn_fraction
     # the pre-warning margin: the warn threshold inside the soft band by more than the measured legs'
     # lag behind the command (about 3 ticks at full speed), so the warning can precede the saturation
-    assert (run.soft[1] - (mid + wf * half)) >= 3 * run.v_max * run.T, (mid + wf * half, run.soft)
+    warn_at = (mid - wf * half, mid + wf * half)
+    assert min(warn_at[0] - run.soft[0], run.soft[1] - warn_at[1]) >= 3 * run.v_max * run.T, (warn_at, run.soft)
     ratio = np.abs(run.L - mid).max(axis=1) / half
     assert ratio.max() < 1.0
     warned, expect = False, []

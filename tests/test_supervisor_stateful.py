@@ -98,7 +98,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, settings
+from hypothesis import HealthCheck, Phase, settings
 from hypothesis import strategies as st
 from hypothesis.stateful import RuleBasedStateMachine, invariant, precondition, rule
 
@@ -149,6 +149,38 @@ class SilenceableMru:
         return self.inner.current(now)
 
 
+# ------------------------------------------------------------------------------------ (iv), in the drives
+class EdgeWatch:
+    """Watches every cycle of a ``SimDrives`` model (its ``_tick``): a fault may go away only in a cycle
+    that sees a rising edge of the axis's fault-reset bit (high now, low in the cycle before) with the
+    cause gone, and such an edge clears it. ``violations``: (time, axis, what, word, previous word);
+    ``resets``: the faults cleared so."""
+
+    def __init__(self, sd) -> None:
+        self.sd, self.violations, self.resets = sd, [], 0
+        self._seen = [int(sd._get_hr(i, HR["CONTROL"])[0]) for i in range(3)]
+        tick = sd._tick
+
+        def tick_(now):
+            pre = sd.fault.copy()
+            words = [int(sd._get_hr(i, HR["CONTROL"])[0]) for i in range(3)]
+            cause = sd._inject.copy()
+            tick(now)
+            for i in range(3):
+                edge = bool(words[i] & CONTROL["FAULT_RESET"]) and not (self._seen[i] & CONTROL["FAULT_RESET"])
+                if pre[i] and not sd.fault[i]:
+                    if edge and not cause[i]:
+                        self.resets += 1
+                    else:
+                        self.violations.append((now, i, "cleared without a rising edge", words[i], self._seen[i]))
+                elif pre[i] and edge and not cause[i]:
+                    self.violations.append((now, i, "a rising edge with the cause gone did not clear it", words[i],
+                                            self._seen[i]))
+                self._seen[i] = words[i]
+
+        sd._tick = tick_
+
+
 # ------------------------------------------------------------------------------------ one tick, as seen
 @dataclass
 class Tick:
@@ -160,6 +192,7 @@ class Tick:
     sp: np.ndarray  # the set-points the runtime sent this tick
     sp_reg: np.ndarray  # the drives' set-point registers after the exchange [um]
     ctrl_reg: tuple  # the drives' control words after the tick
+    wanted: int  # the control word the runtime wrote last (a drive behind a dead link may not have it)
     rep_enabled: tuple  # the drives' last answers, as the runtime read them this tick
     rep_fault: tuple
     vel: np.ndarray  # the drives' model: velocities after the tick
@@ -185,13 +218,11 @@ class Lockstep:
         self.ticks: list[Tick] = []
         self.events: list[dict] = []  # the runtime's event log, in order (every event, seq checked)
         self.answers: dict = {}  # (sid, ctr) -> signed answer
-        self.edge_violations: list = []  # (iv) in the drives' model's cycle
-        self.resets_seen = 0
         self._outbox: list = []  # datagrams sent, read by the runtime's next tick
         self._words: list = []
         self._last_answer = [None, None, None]  # the drives' last answered status
         self._rep = ((False,) * 3, (False,) * 3)
-        self._ctrl_seen = [0, 0, 0]
+        self._wanted = 0  # the control word the runtime wrote last
         self.console_alive = True
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.bind(("127.0.0.1", 0))
@@ -210,7 +241,7 @@ class Lockstep:
     # -------------------------------------------------------------------------------- instrumentation
     def _wrap_drives(self) -> None:
         bus, sd = self.bus, self.sd
-        cycle, control, tick = bus.cycle, bus.control, sd._tick
+        cycle, control = bus.cycle, bus.control
 
         def cycle_(positions_m):
             self._rep = (tuple(bool(s and s.enabled) for s in self._last_answer),
@@ -224,25 +255,12 @@ class Lockstep:
 
         def control_(**kw):
             self._words.append(dict(kw))
+            self._wanted = (CONTROL["ENABLE"] if kw.get("enable") else 0) | \
+                (CONTROL["QUICK_STOP"] if kw.get("quick_stop") else 0) | (CONTROL["FAULT_RESET"] if kw.get("fault_reset") else 0)
             return control(**kw)
 
-        def tick_(now):  # (iv): a fault goes away only on a rising edge of the reset bit, the cause gone
-            pre = sd.fault.copy()
-            words = [int(sd._get_hr(i, HR["CONTROL"])[0]) for i in range(3)]
-            cause = sd._inject.copy()
-            tick(now)
-            for i in range(3):
-                edge = bool(words[i] & CONTROL["FAULT_RESET"]) and not (self._ctrl_seen[i] & CONTROL["FAULT_RESET"])
-                if pre[i] and not sd.fault[i] and not (edge and not cause[i]):
-                    self.edge_violations.append((now, i, "cleared without a rising edge", words[i], self._ctrl_seen[i]))
-                if pre[i] and sd.fault[i] and edge and not cause[i]:
-                    self.edge_violations.append((now, i, "a rising edge with the cause gone did not clear it",
-                                                 words[i], self._ctrl_seen[i]))
-                if edge and pre[i]:
-                    self.resets_seen += 1
-                self._ctrl_seen[i] = words[i]
-
-        bus.cycle, bus.control, sd._tick = cycle_, control_, tick_
+        bus.cycle, bus.control = cycle_, control_
+        self.edges = EdgeWatch(sd)
 
     def _on_tick(self, rig) -> None:
         rt, sd = self.rt, self.sd
@@ -253,7 +271,8 @@ class Lockstep:
         self.ticks.append(Tick(
             k=k, t=now, state=rt.sup.state.value, mode=rt.sup.mode(now).value, latched=rt.sup.latched,
             sp=self._sp.copy(), sp_reg=np.array([from_regs(*sd._get_hr(i, HR["SETPOINT_UM"], 2)) for i in range(3)]),
-            ctrl_reg=tuple(int(sd._get_hr(i, HR["CONTROL"])[0]) for i in range(3)), rep_enabled=self._rep[0],
+            ctrl_reg=tuple(int(sd._get_hr(i, HR["CONTROL"])[0]) for i in range(3)), wanted=self._wanted,
+            rep_enabled=self._rep[0],
             rep_fault=self._rep[1], vel=sd.vel.copy(), msgs=msgs, words=words))
         last = self.events[-1]["seq"] if self.events else 0
         self.events.extend(e for e in list(rt.events) if e["seq"] > last)
@@ -347,6 +366,7 @@ class RuntimeMachine(RuleBasedStateMachine):
         self.t_msg = -math.inf  # the last tick an authenticated message was read
         self.start_while_latched: list = []  # (tick, key)
         self.enable_at = [-10 ** 9] * 3  # the tick a drive's control word last became a moving one
+        self.stale_words = 0  # motion commands to a drive the runtime's last control word did not reach (F9)
 
     def teardown(self) -> None:
         self.ls.close()
@@ -464,11 +484,14 @@ class RuntimeMachine(RuleBasedStateMachine):
                 moved = tk.sp_reg[j] != p.sp_reg[j]
                 if not (moved and _word_moves(tk.ctrl_reg[j])):
                     continue
+                if tk.ctrl_reg[j] != tk.wanted:  # F9: the runtime's last control word never reached this drive
+                    self.stale_words += 1
+                    continue
                 assert tk.state in MOVING and not tk.latched, (tk.k, tk.state, j, "motion command while not moving")
                 ok = all(tk.rep_enabled) and not any(tk.rep_fault)
-                # F4: the homing ramp starts before the drives acknowledge the enable (two exchanges)
-                lag = tk.state == "HOMING" and all(tk.k - e <= ENABLE_LAG_TICKS for e, en in
-                                                   zip(self.enable_at, tk.rep_enabled) if not en)
+                # F4: on HOME the homing ramp starts in the tick the drives are enabled, before their answers
+                # show it (the only enable: OFF to HOMING, which may be homed in the same tick)
+                lag = all(tk.k - e <= ENABLE_LAG_TICKS for e, en in zip(self.enable_at, tk.rep_enabled) if not en)
                 assert ok or lag, (tk.k, tk.state, j, tk.rep_enabled, tk.rep_fault, self.enable_at,
                                    "motion command to drives that do not all report enabled")
 
@@ -505,8 +528,8 @@ class RuntimeMachine(RuleBasedStateMachine):
                     assert self._delivered(tk, "START") and ps in ("READY", "SETPOINT", "HOLD"), (tk.k, ps)
                 elif tk.state == "SETPOINT":
                     assert self._delivered(tk, "SETPOINT", {"engineer"}) and ps in ("READY", "HOLD"), (tk.k, ps)
-                elif tk.state == "READY":
-                    assert ps == "HOMING", (tk.k, ps)
+                elif tk.state == "READY":  # homed; or HOME and homed in one tick (the legs already home)
+                    assert ps == "HOMING" or (self._delivered(tk, "HOME") and ps in ("OFF", "SETPOINT", "HOLD")), (tk.k, ps)
                 elif tk.state == "HOLD":
                     assert ps in ("COMPENSATING", "SETPOINT"), (tk.k, ps)
                 elif tk.state == "OFF":
@@ -515,7 +538,9 @@ class RuntimeMachine(RuleBasedStateMachine):
             if tk.state in MOVING:
                 self.rest_from = None
             elif self.rest_from is not None and tk.t >= self.rest_from:
-                assert np.max(np.abs(tk.vel)) < 1e-6, (tk.k, tk.state, tk.vel, "legs moving after a stop")
+                # (F9: a drive the runtime's last control word never reached is left out: it is still enabled)
+                v = [abs(tk.vel[j]) for j in range(3) if tk.ctrl_reg[j] == tk.wanted]
+                assert max(v, default=0.0) < 1e-6, (tk.k, tk.state, tk.vel, tk.ctrl_reg, "legs moving after a stop")
         # a START while latched: refused, in the event log and in its answer
         left = []
         for k, key in self.start_while_latched:
@@ -552,7 +577,7 @@ class RuntimeMachine(RuleBasedStateMachine):
 
     @invariant()
     def iv_fault_reset_only_on_a_rising_edge(self):
-        assert not self.ls.edge_violations, self.ls.edge_violations[:3]
+        assert not self.ls.edges.violations, self.ls.edges.violations[:3]
         for tk in self._new("iv"):
             p = self._prev(tk.k)
             resets = [w for w in tk.words if w.get("fault_reset")]
@@ -578,6 +603,246 @@ class RuntimeMachine(RuleBasedStateMachine):
 
 _EXAMPLES = int(os.environ.get("HELIDECK_B9_EXAMPLES", "12"))
 _STEPS = int(os.environ.get("HELIDECK_B9_STEPS", "24"))
+# no shrinking unless asked (HELIDECK_B9_SHRINK=1): a shrink of these examples takes minutes on a busy
+# machine; the failing sequence is printed as found
+_PHASES = tuple(Phase) if os.environ.get("HELIDECK_B9_SHRINK") else (Phase.explicit, Phase.reuse, Phase.generate)
 RuntimeMachine.TestCase.settings = settings(max_examples=_EXAMPLES, stateful_step_count=_STEPS, deadline=None,
-                                            database=None, suppress_health_check=list(HealthCheck))
+                                            database=None, phases=_PHASES, suppress_health_check=list(HealthCheck))
 test_runtime_stateful = RuntimeMachine.TestCase
+
+
+# ------------------------------------------------------------------------------------ the drives' model
+class DriveModelMachine(RuleBasedStateMachine):
+    """(iv) on the drives' model alone, with the bits the runtime never produces: the fault-reset bit held
+    high, raised with the cause still present, raised and dropped between two cycles; faults injected and
+    their causes removed; set-points; heartbeats, or none (the watchdog); lost answers and dead links.
+    Besides (iv): a drive is enabled only when its control word asks it and it has no fault."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        from helideck.io.drives import LockstepDrives, SimDrives
+
+        self.clk = VirtualClock()
+        self.sd = SimDrives(initial_m=(0.6, 0.6, 0.6), v_max=0.5, a_max=30.0, lo_m=0.3, hi_m=0.9)
+        self.bus = LockstepDrives(self.sd, self.clk)
+        self.bus.configure(100)
+        self.edges = EdgeWatch(self.sd)
+        self.sp = np.full(3, 0.6)
+
+    @rule(enable=st.booleans(), quick_stop=st.booleans(), fault_reset=st.booleans())
+    def control_word(self, enable, quick_stop, fault_reset):
+        self.bus.control(enable=enable, quick_stop=quick_stop, fault_reset=fault_reset)
+
+    @rule(axis=st.integers(0, 2))
+    def fault(self, axis):
+        self.sd.inject_fault(axis)
+
+    @rule(axis=st.integers(0, 2))
+    def cause_gone(self, axis):
+        self.sd.clear_fault_injection(axis)
+
+    @rule(d=st.lists(st.floats(-0.1, 0.1), min_size=3, max_size=3))
+    def setpoint(self, d):
+        self.sp = np.clip(self.sp + np.array(d), 0.35, 0.85)
+
+    @rule(axis=st.integers(0, 2), n=st.integers(1, 30), request=st.booleans())
+    def lost(self, axis, n, request):
+        self.bus.lose(axis, n, request=request)
+
+    @rule(ms=st.integers(1, 60), heartbeat=st.booleans())
+    def run(self, ms, heartbeat):
+        """``ms`` of the drives' time, one exchange every 5 ms (with the heartbeat) or reads only (none)."""
+        for _ in range(max(1, ms // 5)):
+            self.clk.advance(0.005 if ms >= 5 else ms * 1e-3)
+            if heartbeat:
+                self.bus.cycle(self.sp)
+            else:
+                self.bus.read()
+
+    @invariant()
+    def iv_a_fault_clears_only_on_a_rising_edge_with_its_cause_gone(self):
+        assert not self.edges.violations, self.edges.violations[:3]
+
+    @invariant()
+    def enabled_only_when_asked_and_not_faulted(self):
+        sd = self.sd
+        for i in range(3):
+            if sd.enabled[i]:
+                assert sd._get_hr(i, HR["CONTROL"])[0] & CONTROL["ENABLE"] and sd.fault[i] == 0, (i, sd.fault)
+
+
+DriveModelMachine.TestCase.settings = settings(max_examples=60, stateful_step_count=30, deadline=None, database=None,
+                                               phases=_PHASES, suppress_health_check=list(HealthCheck))
+test_drive_model_stateful = DriveModelMachine.TestCase
+
+
+# ------------------------------------------------------------------------------------ the known bugs
+# Each is a deterministic lockstep run on the plain rig (``LockstepRig``: the drives' model at 1 ms) that
+# asserts what the criterion asks; strict: a fix makes it pass, and then the xfail must go (and so must
+# the matching exception in the invariants above).
+def _rig(tmp_path, *, duration_s, offset_m=0.0, **over):
+    port = free_port()
+    cfg = config(tmp_path, runtime={"commands": [], "control_port": port, "deadman_s": 0.0, **over},
+                 record={"enabled": False})
+    return LockstepRig(tmp_path, cfg=cfg, duration_s=duration_s, drives_offset_m=offset_m)
+
+
+def _commands(rig) -> tuple:
+    """Per tick: (t from the start, mode, the commanded set-points), from the loop itself."""
+    out = []
+    rig.each_tick.append(lambda r: out.append((r.clock.now() - r.rt._t0, r.rt.sup.mode(r.clock.now()).value,
+                                               r.rt._L_cmd_now.copy())))
+    return out
+
+
+def _second_differences(rows, modes) -> float:
+    """The largest |second difference| of the set-points over ticks whose three modes are in ``modes``,
+    in units of a_max T^2 (a_max T^2 of the rig's runtime is 1)."""
+    worst = 0.0
+    for a, b, c in zip(rows, rows[1:], rows[2:]):
+        if a[1] in modes[0] and b[1] in modes[1] and c[1] in modes[2]:
+            worst = max(worst, float(np.max(np.abs(c[2] - 2 * b[2] + a[2]))))
+    return worst
+
+
+def _home_and_start(rig):
+    rig.at(0.05, lambda r: r.send("HOME"))
+    rig.at(rig.in_state("READY"), lambda r: r.send("START"))
+
+
+@pytest.mark.xfail(strict=True, reason="F1: the fault-reset pulse is overwritten in the same tick; the drive never sees it")
+def test_f1_a_reset_clears_a_drive_fault_whose_cause_is_gone(tmp_path):
+    """A drive fault while compensating, its cause removed, then RESET: the drives' fault reset must reach
+    the drive, the supervisor's reset follows (OFF). Got: RESET_REFUSED 0.5 s later ("a drive fault is
+    present"), the drive still INJECTED-faulted, FAULT for good."""
+    rig = _rig(tmp_path, duration_s=3.5)
+    _home_and_start(rig)
+    rig.at(1.5, lambda r: r.sd.inject_fault(1))
+    rig.at(2.0, lambda r: r.sd.clear_fault_injection(1))
+    rig.at(2.3, lambda r: r.send("RESET"))
+    rig.run()
+    c = [e["code"] for e in rig.rt.events]
+    assert "DRIVE_FAULT" in c and "RESET_REFUSED" not in c, c
+    assert rig.summary["state"] == "OFF" and not rig.sd.fault.any()
+
+
+@pytest.mark.xfail(strict=True, reason="F2: in TRACK the command is speed-clamped only, not acceleration-limited")
+def test_f2_compensating_commands_stay_within_the_acceleration_limit(tmp_path):
+    """(iii) in a plain compensating run (the calm scenario, no fault): the set-points' second difference
+    within a_max T^2. Got: tens of a_max T^2 (the command's velocity jumps by more than v_max in a tick)."""
+    rig = _rig(tmp_path, duration_s=3.0)
+    rows = _commands(rig)
+    _home_and_start(rig)
+    rig.run()
+    lim = rig.rt.a_max * rig.rt.T ** 2
+    track = {"TRACK"}
+    assert _second_differences(rows, (track, track, track)) <= lim * (1 + TOL)
+
+
+@pytest.mark.xfail(strict=True, reason="F3: START during a hold's braking: the fade-in starts from zero velocity")
+def test_f3_start_while_a_hold_still_brakes_keeps_the_acceleration_limit(tmp_path):
+    """An operator HOLD while compensating, START 20 ms later (the hold still braking): the second
+    difference across the switch within a_max T^2. Got: about 15 a_max T^2."""
+    rig = _rig(tmp_path, duration_s=2.2)
+    rows = _commands(rig)
+    _home_and_start(rig)
+    rig.at(1.5, lambda r: r.send("HOLD"))
+    rig.at(1.52, lambda r: r.send("START"))
+    rig.run()
+    hold, track = {"HOLD_POSITION"}, {"TRACK"}
+    assert _second_differences(rows, (hold, hold, track)) + _second_differences(rows, (hold, track, track)) > 0
+    lim = rig.rt.a_max * rig.rt.T ** 2
+    assert max(_second_differences(rows, (hold, hold, track)), _second_differences(rows, (hold, track, track))) \
+        <= lim * (1 + TOL)
+
+
+@pytest.mark.xfail(strict=True, reason="F4: the homing ramp starts before the drives report enabled")
+def test_f4_no_motion_command_before_every_drive_reports_enabled(tmp_path):
+    """HOME from OFF with the legs 20 mm from home: no set-point change reaches a drive before every
+    drive's answer shows it enabled. Got: the first two ticks of the ramp go out unacknowledged."""
+    rig = _rig(tmp_path, duration_s=0.4, offset_m=0.02)
+    seen = []
+    cycle = rig.bus.cycle
+    last = {"sp": None, "ans": None}
+
+    def cycle_(positions):
+        sp = np.array(positions, float)
+        if last["sp"] is not None and np.any(sp != last["sp"]):
+            seen.append(last["ans"] is not None and all(s is not None and s.enabled for _, s in last["ans"]))
+        last["sp"] = sp
+        last["ans"] = cycle(positions)
+        return last["ans"]
+
+    rig.bus.cycle = cycle_
+    rig.at(0.05, lambda r: r.send("HOME"))
+    rig.run()
+    assert seen and all(seen), seen[:5]
+
+
+@pytest.mark.xfail(strict=True, reason="F5: HOMING resets the command to the measured legs and zero velocity")
+def test_f5_home_while_a_hold_still_brakes_keeps_the_speed_and_acceleration_limits(tmp_path):
+    """An operator HOLD while compensating, HOME 15 ms later (the hold still braking): the set-points stay
+    within v_max T per tick and a_max T^2 in second difference across the switch. Got: a step of about
+    4 v_max T and about 200 a_max T^2."""
+    rig = _rig(tmp_path, duration_s=2.0)
+    rows = _commands(rig)
+    _home_and_start(rig)
+    rig.at(1.5, lambda r: r.send("HOLD"))
+    rig.at(1.515, lambda r: r.send("HOME"))
+    rig.run()
+    T, v_max, a_max = rig.rt.T, rig.rt.v_max, rig.rt.a_max
+    i = next(k for k, r in enumerate(rows) if r[1] == "HOMING" and k > 100)
+    step = float(np.max(np.abs(rows[i][2] - rows[i - 1][2])))
+    d2 = max(float(np.max(np.abs(rows[j][2] - 2 * rows[j - 1][2] + rows[j - 2][2]))) for j in (i, i + 1))
+    assert step <= v_max * T * (1 + TOL) and d2 <= a_max * T ** 2 * (1 + TOL), (step / (v_max * T), d2 / (a_max * T * T))
+
+
+@pytest.mark.xfail(strict=True, reason="F7: a SETPOINT is checked against the speed limit only, not a_max")
+def test_f7_a_short_setpoint_keeps_the_acceleration_limit(tmp_path):
+    """An engineer's SETPOINT of 30 mm heave in 0.2 s (accepted: within the speed check): its quintic's
+    second difference within a_max T^2, or the set-point refused. Got: about 1.6 a_max T^2."""
+    rig = _rig(tmp_path, duration_s=0.8)
+    rows = _commands(rig)
+    rig.at(0.05, lambda r: r.send("HOME"))
+    rig.at(rig.in_state("READY"), lambda r: r.send("SETPOINT", role="engineer", alpha_rad=0.0, beta_rad=0.0,
+                                                   z_m=r.rt.z_home + 0.03, duration_s=0.2))
+    rig.run()
+    sp = {"SETPOINT"}
+    assert "SETPOINT" in [e["code"] for e in rig.rt.events]
+    assert _second_differences(rows, (sp, sp, sp)) <= rig.rt.a_max * rig.rt.T ** 2 * (1 + TOL)
+
+
+@pytest.mark.xfail(strict=True, reason="F8: a RESET read with a STOP is answered 'nothing to reset' and yet resets")
+def test_f8_a_reset_read_with_a_stop_is_answered_as_it_is_done(tmp_path):
+    """A viewer's STOP and an operator's RESET read in the same tick, READY at rest: the supervisor takes
+    STOP (it latches), then RESET (the legs are still: it clears the latch, OFF; event RESET). The RESET's
+    signed answer must say what happened. Got: ok=False, "nothing to reset (not latched, no drive fault)",
+    decided before the STOP was applied."""
+    rig = _rig(tmp_path, duration_s=0.6)
+    rig.at(0.05, lambda r: r.send("HOME"))
+
+    def both(r):
+        r.send("STOP", role="viewer")
+        r.send("RESET")
+
+    rig.at(lambda r: r.state() == "READY" and r.clock.now() - r.rt._t0 > 0.3, both)
+    rig.run()
+    done = "RESET" in [e["code"] for e in rig.rt.events]
+    ans = [a for a in rig.answers() if a.get("value") == "RESET" or "reset" in str(a.get("error", ""))]
+    assert done and rig.summary["state"] == "OFF"  # what the supervisor did
+    assert ans and all(a["ok"] for a in ans), ans
+
+
+@pytest.mark.xfail(strict=True, reason="F9: a control word lost on a dead link is never sent again")
+def test_f9_every_drive_is_disabled_in_fault_after_a_dead_link_comes_back(tmp_path):
+    """A dead link to drive 1 for 75 ms while compensating (below the drive's 100 ms watchdog): COMM_LOST,
+    a quick stop, FAULT. The quick stop and the disable written while the link was dead never reach drive
+    1, and the runtime writes a control word only when the one it wants changes: drive 1 stays enabled
+    (control word ENABLE, no quick stop) in FAULT, following the runtime's set-points (which follow the
+    measured legs), until a RESET; its status says enabled and nothing checks it."""
+    rig = _rig(tmp_path, duration_s=3.0)
+    _home_and_start(rig)
+    rig.at(2.0, lambda r: r.bus.lose(0, 15, request=True))
+    rig.run()
+    assert rig.summary["state"] == "FAULT" and "COMM_LOST" in rig.summary["latched"]
+    assert not rig.sd.enabled.any(), (rig.sd.enabled, [int(rig.sd._get_hr(i, HR["CONTROL"])[0]) for i in range(3)])

@@ -758,9 +758,16 @@ class OnlineCompensator:
 
     def reference(self, t: float, horizon_s: float | None = None) -> tuple[np.ndarray, np.ndarray, int]:
         """The control-rate reference at ``t``: the last node extrapolated along its rates (at most
-        ``horizon_s``, default two MRU periods, past the node: then it holds)."""
+        ``horizon_s``, default two MRU periods, past the node: then it holds), within the soft band: a
+        leg the extrapolation would carry past a soft limit stops on it (its rate 0). Unclamped, a leg
+        moving towards a limit while another held the heave on it passed the limit by up to 7 mm between
+        two MRU samples (tests/test_sea_beyond_capacity.py, issue 15)."""
         if self.last_node is None:
             raise ParameterError("nodes", 0, "a node before a reference")
         tn, L, v, flags, _, _ = self.last_node
         dt = min(max(t - tn, 0.0), 2.0 * self.T if horizon_s is None else horizon_s)
-        return L + v * dt, v.copy(), flags
+        L_ext = L + v * dt
+        out = (L_ext < self.soft[0]) | (L_ext > self.soft[1])
+        if out.any():
+            return np.clip(L_ext, self.soft[0], self.soft[1]), np.where(out, 0.0, v), flags
+        return L_ext, v.copy(), flags

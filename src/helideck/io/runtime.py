@@ -550,7 +550,7 @@ class _EventWriter:
 
 
 class _NullRecorder:
-    stats = {"records": 0, "dropped": 0}
+    stats = {"records": 0, "dropped": 0, "write_errors": 0, "event_errors": 0, "events_pending": 0}
 
     def add_channel(self, *a, **k) -> None: ...
     def record(self, *a, **k) -> bool: return True
@@ -904,6 +904,8 @@ class Runtime:
         mru_now = (0.0, 0.0, 0.0)
         pub_next = 0.0
         over_streak = 0
+        rec_seen = {"dropped": 0, "write_errors": 0, "event_errors": 0}  # A14/C7: the recorder's trouble so far
+        rec_check, rec_event = -math.inf, -math.inf
         late_t: deque = deque()  # A10: the times of the late periods (> 1.5 T) of moving ticks in the window
         late_max = int(math.floor(cfg.runtime.max_late_fraction * cfg.runtime.late_window_s / T + 1e-9))
         mru_rejected, mru_rejected_event = 0, -math.inf
@@ -1261,6 +1263,19 @@ class Runtime:
                         rec.event(e.code, e.text, t_mono=e.t, state_from=e.state_from, state_to=e.state_to,
                                   severity=e.severity)
                     state, mode = sup.state, sup.mode(now)
+                # ---- A14/C7: telemetry dropped, or the disk failing, is an alarm (checked once a second, at most
+                # one event every 10 s with the counts since the last): the loop itself never waits for the disk
+                if now - rec_check >= 1.0:
+                    rec_check = now
+                    st = rec.stats
+                    grew = {k: int(st.get(k, 0)) - rec_seen[k] for k in rec_seen}
+                    if any(v > 0 for v in grew.values()) and now - rec_event >= 10.0:
+                        rec.event("RECORDER_TROUBLE", f"recorder: {grew['dropped']} telemetry samples dropped, "
+                                  f"{grew['write_errors']} telemetry and {grew['event_errors']} event write errors "
+                                  f"since the last report ({st.get('events_pending', 0)} events waiting for the disk)",
+                                  t_mono=now, severity="warning", **grew, events_pending=int(st.get("events_pending", 0)))
+                        rec_event = now
+                        rec_seen = {k: int(st.get(k, 0)) for k in rec_seen}
                 if on_tick is not None:
                     stage = "on_tick"
                     on_tick(self, now)

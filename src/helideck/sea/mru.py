@@ -313,11 +313,19 @@ def sample(spec: MRUSpec, t_true: ArrayLike, motion_true: ArrayLike, *,
 
     if spec.heave_noise_bandwidth_hz > 0.0 and m > 16:
         # coloured heave error: the white draw through a 2nd-order Butterworth low-pass (zero phase),
-        # rescaled to unit variance, so sigma keeps its meaning
+        # rescaled to unit variance, so sigma keeps its meaning. Padded at both ends with white draws of
+        # their own (a second stream of the seed: the main draw order is unchanged) over 10 time constants
+        # of the filter, so that both passes are settled where the record begins and ends: scipy's
+        # default padding (the record's odd mirror, 3 x the order) made the first white value a start-up
+        # transient of ~10 sigma decaying over 2 s; a mirror (even) pad doubles the variance at the edge
+        # (issue 15)
         from scipy.signal import butter, sosfiltfilt
 
         fc = min(spec.heave_noise_bandwidth_hz, 0.45 * rate)
-        h = sosfiltfilt(butter(2, fc, btype="low", fs=rate, output="sos"), noise[:, HEAVE])
+        pad = int(math.ceil(10.0 * rate / (2.0 * math.pi * fc)))
+        ends = np.random.default_rng([spec.seed, 1]).standard_normal((2, pad))
+        h = sosfiltfilt(butter(2, fc, btype="low", fs=rate, output="sos"),
+                        np.concatenate([ends[0], noise[:, HEAVE], ends[1]]), padtype=None)[pad:pad + m]
         noise[:, HEAVE] = h / max(float(np.std(h)), 1e-300)
     amp = 2.0 * float(np.std(x[:, HEAVE])) if heave_amplitude_m is None else heave_amplitude_m
     s_h = heave_sigma_m(spec, amp)
