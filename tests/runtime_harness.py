@@ -79,6 +79,37 @@ class ProcDrives:
         self.proc.wait(10)
 
 
+class ProcLa23:
+    """``helideck sim-la23`` (the simulated LA23 microcontroller on a pty) in a process of its own: a
+    real-time test's board, never starved by the test process's interpreter lock. ``path`` is its pty;
+    ``stop()`` kills it."""
+
+    def __init__(self, *, load_kg: float = 5.0, axes: int = 3, duration_s: float = 120.0) -> None:
+        import subprocess
+        import sys
+
+        exe = str(Path(sys.executable).with_name("helideck"))
+        self.proc = subprocess.Popen([exe, "sim-la23", "--axes", str(axes), "--load", f"{load_kg:.6g}",
+                                      "--duration", str(duration_s)],
+                                     stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
+        first = self.proc.stderr.readline()
+        if not first.startswith("sim-la23 on /dev/"):
+            self.stop()
+            raise RuntimeError(f"sim-la23 did not start: {first!r}")
+        self.path = first.split(" on ", 1)[1].strip()
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+        self.proc.wait(10)
+
+    def __enter__(self) -> "ProcLa23":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
 class Rig:
     """The runtime in this process (a thread) against ``helideck sim-drives`` in its own process and a
     simulated MRU stream (UDP, a sender thread): the real-time tests. ``start()``, then ``rt.command``,

@@ -338,27 +338,30 @@ def test_pid_on_the_hbridge_actuator_in_closed_loop(la23):
 
 @pytest.mark.realtime  # a rig at 100 Hz over a pty: its timing jitter is checked
 def test_serial_rig_on_simulated_board_matches_in_process_rig(la23):
-    from helideck.io.la23_ascii import SimLa23
+    from runtime_harness import ProcLa23
 
     sig = C.design_signal("pulse", 24.0, 5.0, 0.01)
-    board = SimLa23(axis=HBridgeAxis(la23, load_mass_kg=LOAD_KG))
-    port = board.start()
-    try:
-        rig = J.SerialRig(port, origin_m=la23.length_min_m)
+    # the board in its own process (`helideck sim-la23`, the same SimLa23 with HBridgeAxis(la23, load 3 kg,
+    # gravity)): in this process its thread shared the interpreter lock with the rig's loop, and an answer
+    # of 500 came after the 50 ms timeout now and then on the 2-core CI machine (comm_loss 0.002)
+    with ProcLa23(load_kg=LOAD_KG, duration_s=60.0) as board:
+        rig = J.SerialRig(board.path, origin_m=la23.length_min_m)
         try:
             y0 = rig.position_m(2)
             rec = rig.run(2, sig.dt_s, sig.u_V)
         finally:
             rig.close()
-    finally:
-        board.stop()
     assert y0 == pytest.approx(la23.length_min_m + 0.5 * la23.stroke_m, abs=Q)
     # the rig kept pace within 0.1 s (10 samples; a single 59 ms scheduling hiccup of a shared 2-core CI
     # machine was seen); that the pacing did not disturb the record is what the comparisons below check
     assert rec.comm_loss == 0.0 and rec.timing_jitter_s < 0.1
     ref = J.SimulatedRig(la23, load_mass_kg=LOAD_KG, noise_m=0.0).run(2, sig.dt_s, sig.u_V)
-    # wall-clock pacing and the board's 1 ms tick shift an edge by at most a count or two
-    assert np.max(np.abs((rec.y_m - rec.y_m[0]) - (ref.y_m - ref.y_m[0]))) <= 2 * Q
+    # the board's 1 ms tick and the Hall counts shift an edge by at most a count or two; a voltage
+    # applied late by the rig's wall-clock pacing moves the rod for that much longer or shorter: at most
+    # the rod's top speed times the run's measured pacing error, at each of the pulse's two edges
+    v_top = float(np.max(np.abs(np.diff(ref.y_m)))) / sig.dt_s
+    err = float(np.max(np.abs((rec.y_m - rec.y_m[0]) - (ref.y_m - ref.y_m[0]))))
+    assert err <= 2 * Q + 2 * v_top * rec.timing_jitter_s, (err, Q, v_top, rec.timing_jitter_s)
     fs = C.fit_transfer_function(rec.t_s, rec.u_V, rec.y_m)
     fi = C.fit_transfer_function(ref.t_s, ref.u_V, ref.y_m)
     # tolerance: one Hall count over the pulse's displacement (7.3 mm: 2.6 %); a count moved at a rest

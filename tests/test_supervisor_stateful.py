@@ -158,7 +158,7 @@ class EdgeWatch:
 
     def __init__(self, sd) -> None:
         self.sd, self.violations, self.resets = sd, [], 0
-        self._seen = [int(sd._get_hr(i, HR["CONTROL"])[0]) for i in range(3)]
+        self.seen = [int(sd._get_hr(i, HR["CONTROL"])[0]) for i in range(3)]  # the words of the last cycle
         tick = sd._tick
 
         def tick_(now):
@@ -167,16 +167,16 @@ class EdgeWatch:
             cause = sd._inject.copy()
             tick(now)
             for i in range(3):
-                edge = bool(words[i] & CONTROL["FAULT_RESET"]) and not (self._seen[i] & CONTROL["FAULT_RESET"])
+                edge = bool(words[i] & CONTROL["FAULT_RESET"]) and not (self.seen[i] & CONTROL["FAULT_RESET"])
                 if pre[i] and not sd.fault[i]:
                     if edge and not cause[i]:
                         self.resets += 1
                     else:
-                        self.violations.append((now, i, "cleared without a rising edge", words[i], self._seen[i]))
+                        self.violations.append((now, i, "cleared without a rising edge", words[i], self.seen[i]))
                 elif pre[i] and edge and not cause[i]:
                     self.violations.append((now, i, "a rising edge with the cause gone did not clear it", words[i],
-                                            self._seen[i]))
-                self._seen[i] = words[i]
+                                            self.seen[i]))
+                self.seen[i] = words[i]
 
         sd._tick = tick_
 
@@ -666,9 +666,9 @@ class DriveModelMachine(RuleBasedStateMachine):
     @invariant()
     def enabled_only_when_asked_and_not_faulted(self):
         sd = self.sd
-        for i in range(3):
+        for i in range(3):  # as of the drives' last cycle (a word written since is read by the next)
             if sd.enabled[i]:
-                assert sd._get_hr(i, HR["CONTROL"])[0] & CONTROL["ENABLE"] and sd.fault[i] == 0, (i, sd.fault)
+                assert self.edges.seen[i] & CONTROL["ENABLE"] and sd.fault[i] == 0, (i, self.edges.seen, sd.fault)
 
 
 DriveModelMachine.TestCase.settings = settings(max_examples=60, stateful_step_count=30, deadline=None, database=None,
@@ -705,6 +705,17 @@ def _second_differences(rows, modes) -> float:
     return worst
 
 
+def _hold_when_fast(rig, rows, then: str) -> None:
+    """After 1 s (the fade-in of 0.5 s done), an operator HOLD once the command moves at 0.3 v_max or more, and
+    ``then`` three ticks later (the hold still braking)."""
+    fast = (lambda r: len(rows) > 2 and rows[-1][0] > 1.0 and rows[-1][1] == "TRACK"
+            and np.max(np.abs(rows[-1][2] - rows[-2][2])) >= 0.3 * r.rt.v_max * r.rt.T)
+    rig.at(fast, lambda r: r.send("HOLD"))
+    for _ in range(2):
+        rig.at(lambda r: True, lambda r: None)
+    rig.at(lambda r: True, lambda r: r.send(then))
+
+
 def _home_and_start(rig):
     rig.at(0.05, lambda r: r.send("HOME"))
     rig.at(rig.in_state("READY"), lambda r: r.send("START"))
@@ -729,7 +740,8 @@ def test_f1_a_reset_clears_a_drive_fault_whose_cause_is_gone(tmp_path):
 @pytest.mark.xfail(strict=True, reason="F2: in TRACK the command is speed-clamped only, not acceleration-limited")
 def test_f2_compensating_commands_stay_within_the_acceleration_limit(tmp_path):
     """(iii) in a plain compensating run (the calm scenario, no fault): the set-points' second difference
-    within a_max T^2. Got: tens of a_max T^2 (the command's velocity jumps by more than v_max in a tick)."""
+    within a_max T^2. Got: over 12 a_max T^2 in 3 s (a velocity step of 0.3 m/s in one tick; 64 a_max T^2,
+    a step of 1.6 m/s, within 12 s)."""
     rig = _rig(tmp_path, duration_s=3.0)
     rows = _commands(rig)
     _home_and_start(rig)
@@ -741,16 +753,14 @@ def test_f2_compensating_commands_stay_within_the_acceleration_limit(tmp_path):
 
 @pytest.mark.xfail(strict=True, reason="F3: START during a hold's braking: the fade-in starts from zero velocity")
 def test_f3_start_while_a_hold_still_brakes_keeps_the_acceleration_limit(tmp_path):
-    """An operator HOLD while compensating, START 20 ms later (the hold still braking): the second
-    difference across the switch within a_max T^2. Got: about 15 a_max T^2."""
-    rig = _rig(tmp_path, duration_s=2.2)
+    """An operator HOLD while the command moves at 0.3 v_max or more, START 15 ms later (the hold still
+    braking): the second difference across the switch within a_max T^2. Got: about 10 a_max T^2."""
+    rig = _rig(tmp_path, duration_s=2.5, fade_s=0.5)
     rows = _commands(rig)
     _home_and_start(rig)
-    rig.at(1.5, lambda r: r.send("HOLD"))
-    rig.at(1.52, lambda r: r.send("START"))
+    _hold_when_fast(rig, rows, "START")
     rig.run()
     hold, track = {"HOLD_POSITION"}, {"TRACK"}
-    assert _second_differences(rows, (hold, hold, track)) + _second_differences(rows, (hold, track, track)) > 0
     lim = rig.rt.a_max * rig.rt.T ** 2
     assert max(_second_differences(rows, (hold, hold, track)), _second_differences(rows, (hold, track, track))) \
         <= lim * (1 + TOL)
@@ -781,14 +791,14 @@ def test_f4_no_motion_command_before_every_drive_reports_enabled(tmp_path):
 
 @pytest.mark.xfail(strict=True, reason="F5: HOMING resets the command to the measured legs and zero velocity")
 def test_f5_home_while_a_hold_still_brakes_keeps_the_speed_and_acceleration_limits(tmp_path):
-    """An operator HOLD while compensating, HOME 15 ms later (the hold still braking): the set-points stay
-    within v_max T per tick and a_max T^2 in second difference across the switch. Got: a step of about
-    4 v_max T and about 200 a_max T^2."""
-    rig = _rig(tmp_path, duration_s=2.0)
+    """An operator HOLD while the command moves at 0.3 v_max or more, HOME 15 ms later (the hold still
+    braking): the set-points stay within v_max T per tick and a_max T^2 in second difference across the
+    switch. Got: a second difference of about 25 a_max T^2 (from a hold braking at full speed: a step of
+    4 v_max T and 200 a_max T^2)."""
+    rig = _rig(tmp_path, duration_s=2.5, fade_s=0.5)
     rows = _commands(rig)
     _home_and_start(rig)
-    rig.at(1.5, lambda r: r.send("HOLD"))
-    rig.at(1.515, lambda r: r.send("HOME"))
+    _hold_when_fast(rig, rows, "HOME")
     rig.run()
     T, v_max, a_max = rig.rt.T, rig.rt.v_max, rig.rt.a_max
     i = next(k for k, r in enumerate(rows) if r[1] == "HOMING" and k > 100)
