@@ -98,6 +98,8 @@ def test_wall_clock_jump_changes_nothing(tmp_path, monkeypatch):
     s = rig.run()
     assert s["state"] == "COMPENSATING", [(e["code"], e.get("text")) for e in rig.recording().events]
     rec = rig.recording()
+    clk = rec.info["inputs"]["clock"]  # C4: the recording says what stamped it
+    assert clk["loop"] == "RealClock" and clk["t_mono"] == "time.monotonic", clk
     tm = [e["t_mono"] for e in rec.events]
     assert tm == sorted(tm)
     lp = rec.channels["loop"]

@@ -232,6 +232,16 @@ def test_kill_9_drives_stop_on_their_watchdog_and_nothing_restarts_without_reset
     rt.wait(5)
     bus = DriveBus("127.0.0.1", drives_port, timeout_s=0.2)  # reads only: no heartbeat, no commands
     assert bus.connect()
+    # the drives' own watchdog (200 ms here) fires within its time of the last heartbeat, which came at
+    # most one period before the kill: polled every 10 ms (+ the drives' 5 ms cycle, the poll's own time)
+    t_wd = None
+    while time.monotonic() - t_kill < 2.0:
+        rows = bus.read()
+        if all(ok and s.watchdog_expired for ok, s in rows):
+            t_wd = time.monotonic() - t_kill
+            break
+        time.sleep(0.01)
+    assert t_wd is not None and t_wd <= 0.2 + 0.05, t_wd
     time.sleep(0.6)
     st = [s for _, s in bus.read()]
     assert all(s.fault_code == "WATCHDOG_EXPIRED" and s.watchdog_expired and not s.enabled for s in st), st

@@ -56,6 +56,11 @@ def test_a_lockstep_run_is_deterministic(tmp_path):
         rec = rig.recording()
         for name, ch in rec.channels.items():  # C4: per channel, log time never goes back
             assert np.all(np.diff(ch["t"]) >= 0), name
+        # C4: the clock source is in the recording's metadata (a virtual clock here; RealClock's
+        # time.monotonic in a real run: tests/test_runtime.py)
+        clk = rec.info["inputs"]["clock"]
+        assert clk["loop"] == "VirtualClock" and clk["t_mono"] == "virtual" and clk["t_wall"] == "time.time", clk
+        assert "receive tick" in clk["mru_time"]
         assert [e["t_mono"] for e in rec.events] == sorted(e["t_mono"] for e in rec.events)
         out.append(([(e["code"], round(e["t_mono"] - rig.rt._t0, 9)) for e in rec.events if e["code"] != "RUNTIME_END"],
                     np.column_stack([rec.channels["legs"][f"L{j}"] for j in (1, 2, 3)]), s["ticks"]))
@@ -969,3 +974,29 @@ def test_a_stuck_disk_never_holds_the_loop_and_its_drops_are_an_alarm(tmp_path):
     assert len(trouble) == 1, [(e["t_mono"], e["text"]) for e in trouble]
     assert trouble[0]["dropped"] > 0 and trouble[0]["t_mono"] - rb.events[0]["t_mono"] < 2.5, trouble
     assert not [e for e in rg.events if e["code"] == "RECORDER_TROUBLE"]
+
+
+def test_a_stroke_warning_beyond_the_soft_limits_is_refused(tmp_path):
+    """A15's pre-warning must come before saturation: a supervisor.warn_fraction that puts WARN_STROKE
+    outside the compensator's soft band (less 3 ticks of full-speed travel) is refused before anything
+    starts, naming the key, its value and the largest allowed; the default is 0.9 where that is inside,
+    and moves inside the band where it is not (the lab prototype)."""
+    from helideck.errors import ConfigError
+    from helideck.io.runtime import Runtime, runtime_config_from_mapping
+
+    ok = Runtime(runtime_config_from_mapping(config(tmp_path)))
+    lim = ok.design.limits
+    mid, half = 0.5 * (lim.leg_min_m + lim.leg_max_m), 0.5 * (lim.leg_max_m - lim.leg_min_m)
+    wf_max = (min(mid - ok.comp.soft[0], ok.comp.soft[1] - mid) - 3 * ok.v_max * ok.T) / half
+    assert 0.9 < wf_max < 0.99
+    with pytest.raises(ConfigError) as e:
+        Runtime(runtime_config_from_mapping(config(tmp_path, supervisor={"warn_fraction": 0.99})))
+    assert e.value.name == "supervisor.warn_fraction" and "0.99" in str(e.value) and f"{wf_max:.4g}" in str(e.value)
+    Runtime(runtime_config_from_mapping(config(tmp_path, supervisor={"warn_fraction": wf_max - 1e-3})))
+    assert ok.sup.config.warn_fraction == 0.9
+    # the lab prototype's soft band is narrower than 0.9 of its half-stroke: by default the warning moves in
+    lab = Runtime(runtime_config_from_mapping(config(tmp_path, runtime={"scenario": "lab-prototype"})))
+    lim = lab.design.limits
+    mid, half = 0.5 * (lim.leg_min_m + lim.leg_max_m), 0.5 * (lim.leg_max_m - lim.leg_min_m)
+    w = lab.sup.config.warn_fraction
+    assert w < 0.9 and mid + w * half <= lab.comp.soft[1] - 3 * lab.v_max * lab.T + 1e-12

@@ -192,7 +192,7 @@ class Tick:
     sp: np.ndarray  # the set-points the runtime sent this tick
     sp_reg: np.ndarray  # the drives' set-point registers after the exchange [um]
     ctrl_reg: tuple  # the drives' control words after the tick
-    wanted: int  # the control word the runtime wrote last (a drive behind a dead link may not have it)
+    stale: tuple  # per drive: the runtime's last control word was lost on its way (a dead link)
     rep_enabled: tuple  # the drives' last answers, as the runtime read them this tick
     rep_fault: tuple
     vel: np.ndarray  # the drives' model: velocities after the tick
@@ -222,7 +222,7 @@ class Lockstep:
         self._words: list = []
         self._last_answer = [None, None, None]  # the drives' last answered status
         self._rep = ((False,) * 3, (False,) * 3)
-        self._wanted = 0  # the control word the runtime wrote last
+        self._stale = (False, False, False)  # the runtime's last control word did not reach the drive
         self.console_alive = True
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.bind(("127.0.0.1", 0))
@@ -255,9 +255,9 @@ class Lockstep:
 
         def control_(**kw):
             self._words.append(dict(kw))
-            self._wanted = (CONTROL["ENABLE"] if kw.get("enable") else 0) | \
-                (CONTROL["QUICK_STOP"] if kw.get("quick_stop") else 0) | (CONTROL["FAULT_RESET"] if kw.get("fault_reset") else 0)
-            return control(**kw)
+            out = control(**kw)
+            self._stale = tuple(not ok for ok in out)  # the write did not reach the drive (a dead link)
+            return out
 
         bus.cycle, bus.control = cycle_, control_
         self.edges = EdgeWatch(sd)
@@ -271,7 +271,7 @@ class Lockstep:
         self.ticks.append(Tick(
             k=k, t=now, state=rt.sup.state.value, mode=rt.sup.mode(now).value, latched=rt.sup.latched,
             sp=self._sp.copy(), sp_reg=np.array([from_regs(*sd._get_hr(i, HR["SETPOINT_UM"], 2)) for i in range(3)]),
-            ctrl_reg=tuple(int(sd._get_hr(i, HR["CONTROL"])[0]) for i in range(3)), wanted=self._wanted,
+            ctrl_reg=tuple(int(sd._get_hr(i, HR["CONTROL"])[0]) for i in range(3)), stale=self._stale,
             rep_enabled=self._rep[0],
             rep_fault=self._rep[1], vel=sd.vel.copy(), msgs=msgs, words=words))
         last = self.events[-1]["seq"] if self.events else 0
@@ -413,11 +413,12 @@ class RuntimeMachine(RuleBasedStateMachine):
         self.ls.sd.clear_fault_injection(axis)
         self.ls.step(n)
 
-    @precondition(lambda self: self.ls.state == "FAULT" and self.ls.sd.fault.any())
+    @precondition(lambda self: self.ls.state not in MOVING and self.ls.sd.fault.any())
     @rule(n=TICKS)
     def power_cycle_faulted_drives(self, n):
-        """A maintainer switches the faulted drives off and on (their causes removed): the only way out
-        of a drive fault while F1 stands. Outside the drives' cycle, so (iv) does not see it as a reset."""
+        """A maintainer switches the faulted drives off and on (their causes removed) while the runtime is
+        stopped: the only way out of a drive fault while F1 stands. Outside the drives' cycle, so (iv) does
+        not take it for a reset."""
         sd = self.ls.sd
         for i in np.flatnonzero(sd.fault):
             sd.clear_fault_injection(int(i))
@@ -484,7 +485,7 @@ class RuntimeMachine(RuleBasedStateMachine):
                 moved = tk.sp_reg[j] != p.sp_reg[j]
                 if not (moved and _word_moves(tk.ctrl_reg[j])):
                     continue
-                if tk.ctrl_reg[j] != tk.wanted:  # F9: the runtime's last control word never reached this drive
+                if tk.stale[j]:  # F9: the runtime's last control word was lost on a dead link, never sent again
                     self.stale_words += 1
                     continue
                 assert tk.state in MOVING and not tk.latched, (tk.k, tk.state, j, "motion command while not moving")
@@ -539,7 +540,7 @@ class RuntimeMachine(RuleBasedStateMachine):
                 self.rest_from = None
             elif self.rest_from is not None and tk.t >= self.rest_from:
                 # (F9: a drive the runtime's last control word never reached is left out: it is still enabled)
-                v = [abs(tk.vel[j]) for j in range(3) if tk.ctrl_reg[j] == tk.wanted]
+                v = [abs(tk.vel[j]) for j in range(3) if not tk.stale[j]]
                 assert max(v, default=0.0) < 1e-6, (tk.k, tk.state, tk.vel, tk.ctrl_reg, "legs moving after a stop")
         # a START while latched: refused, in the event log and in its answer
         left = []
@@ -601,7 +602,7 @@ class RuntimeMachine(RuleBasedStateMachine):
         self.cur["events"] = len(self.ls.events)
 
 
-_EXAMPLES = int(os.environ.get("HELIDECK_B9_EXAMPLES", "12"))
+_EXAMPLES = int(os.environ.get("HELIDECK_B9_EXAMPLES", "16"))
 _STEPS = int(os.environ.get("HELIDECK_B9_STEPS", "24"))
 # no shrinking unless asked (HELIDECK_B9_SHRINK=1): a shrink of these examples takes minutes on a busy
 # machine; the failing sequence is printed as found

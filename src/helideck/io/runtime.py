@@ -167,7 +167,10 @@ class SupervisorSection(_Strict):
     singularity_min: float = Field(0.2, ge=0.0, lt=1.0, description="min of cond(home) / cond(pose) of the wrench matrix")
     hold_s: float = Field(0.5, ge=0.0, le=60.0)
     recover_s: float = Field(1.0, ge=0.0, le=600.0)
-    warn_fraction: float = Field(0.9, gt=0.0, lt=1.0)
+    warn_fraction: float | None = Field(None, gt=0.0, lt=1.0, description="pre-warnings at this fraction of each limit "
+                                        "(of the half-stroke from mid-stroke for the legs); default 0.9, or less where "
+                                        "the compensator's soft band is narrower: WARN_STROKE must come 3 ticks of "
+                                        "full-speed travel before the soft limits (refused otherwise)")
     accel_max_m_s2: float | None = Field(None, gt=0.0, description="homing and neutral ramps; default: the speed limit in 0.2 s")
     homing_speed_fraction: float = Field(0.5, gt=0.0, le=1.0)
     mru_recovery: Literal["rearm", "auto"] = Field("rearm", description="after an MRU loss: 'rearm' holds until the "
@@ -587,11 +590,6 @@ class Runtime:
         self.v_trip = s.speed_max_m_s or 1.5 * v_act
         self.a_max = s.accel_max_m_s2 or self.v_max / 0.2
         f_max = s.force_max_N or self.actuator.rated_force_N or 1e9
-        self.sup = Supervisor(SupervisorConfig(
-            leg_min_m=lim.leg_min_m, leg_max_m=lim.leg_max_m, speed_max_m_s=self.v_trip, force_max_N=f_max,
-            tracking_max_m=s.tracking_max_m, singularity_min=s.singularity_min,
-            drive_watchdog_s=cfg.drives.watchdog_ms * 1e-3, warn_fraction=s.warn_fraction, hold_s=s.hold_s,
-            recover_s=s.recover_s, mru_recovery=s.mru_recovery))
         r = cfg.runtime
         self.max_tick_s = (r.max_tick_ms if r.max_tick_ms is not None else 0.5 * cfg.drives.watchdog_ms) * 1e-3
         self.state_file = _StateFile(r.state_file if r.state_file else Path(cfg.record.folder) / ".runtime-state.json")
@@ -613,6 +611,24 @@ class Runtime:
         self.comp = OnlineCompensator(self.kin, spec, cfg.mru.rate_hz)
         self._cond_home = _cond(self.kin, self.kin.home().pose)
         self.T = 1.0 / cfg.runtime.rate_hz
+        # A15: the stroke pre-warning (WARN_STROKE, the supervisor's warn_fraction of the half-stroke from
+        # mid-stroke) must come before the compensator's soft limits, by at least three ticks of travel at
+        # full speed (the measured legs lag the command), or a rough sea saturates without a warning
+        # inside the soft band; by default 0.9, or less where the soft band is narrower (the lab prototype)
+        mid, half = 0.5 * (lim.leg_min_m + lim.leg_max_m), 0.5 * (lim.leg_max_m - lim.leg_min_m)
+        room = 3.0 * self.v_max * self.T
+        wf_max = (min(mid - self.comp.soft[0], self.comp.soft[1] - mid) - room) / half
+        warn = s.warn_fraction if s.warn_fraction is not None else min(0.9, wf_max)
+        if not 0.0 < warn <= wf_max:
+            raise ConfigError("supervisor.warn_fraction", warn,
+                              f"<= {wf_max:.4g} (WARN_STROKE at least 3 ticks of full-speed travel, {room * 1e3:.3g} mm, "
+                              f"inside the compensator's soft limits {self.comp.soft[0]:.4f}-{self.comp.soft[1]:.4f} m)",
+                              detail=cfg.origin)
+        self.sup = Supervisor(SupervisorConfig(
+            leg_min_m=lim.leg_min_m, leg_max_m=lim.leg_max_m, speed_max_m_s=self.v_trip, force_max_N=f_max,
+            tracking_max_m=s.tracking_max_m, singularity_min=s.singularity_min,
+            drive_watchdog_s=cfg.drives.watchdog_ms * 1e-3, warn_fraction=warn, hold_s=s.hold_s,
+            recover_s=s.recover_s, mru_recovery=s.mru_recovery))
         self._mru, self._drives, self._rec = mru, drives, recorder
         self._queue: deque = deque()
         self._lock = threading.Lock()
