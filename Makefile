@@ -38,10 +38,12 @@ browser:
 	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq --no-install-recommends chromium >/dev/null; \
 	fi
 
-# numba's cache filled first (tools/warm_numba.py), then the tests on every core, then the real-time
-# ones alone (their clocks must not share the CPU with the rest)
-test: $(STAMP) browser
-	$(PY) tools/warm_numba.py
+# numba's cache filled first (tools/warm_numba.py, CPU-bound, while apt fetches the browser if it is
+# missing), then the tests on every core, then the real-time ones alone (their clocks must not share the
+# CPU with the rest)
+test: $(STAMP)
+	@$(PY) tools/warm_numba.py & warm=$$!; $(MAKE) --no-print-directory browser; b=$$?; wait $$warm; w=$$?; \
+	  [ $$b = 0 ] && [ $$w = 0 ]
 	$(PY) -m pytest -q -n $(NPROC) -m "not realtime" --durations=15
 	$(PY) -m pytest -q -m realtime --durations=15
 
