@@ -157,7 +157,7 @@ def run(tmp_path_factory) -> _Run:
 
     return _Run(t=t, L=L, C=C, state=np.asarray(lp["state"]).astype(int), summary=summary,
                 events=[(e["code"], e["t_mono"] - t0) for e in rec.events], soft=soft, hard=hard, v_max=v_max,
-                a_max=float(rig.rt.a_max), T=float(rig.rt.T), warn_fraction=float(rig.cfg.supervisor.warn_fraction),
+                a_max=float(rig.rt.a_max), T=float(rig.rt.T), warn_fraction=float(rig.rt.sup.config.warn_fraction),
                 demand=(float(np.nanmin(L_dem)), float(np.nanmax(L_dem))),
                 demand_att=(float(np.nanmin(L_att)), float(np.nanmax(L_att))),
                 ship_std=std("mru", 6.0, DURATION_S), deck_std=std("deck", 6.0, DURATION_S), rig=rig)

@@ -3,90 +3,104 @@ simulated (CiA-402-like) drives.
 
 **Design.** :class:`RuntimeMachine` is a hypothesis ``RuleBasedStateMachine`` over the *whole* runtime
 (:class:`helideck.io.runtime.Runtime`: the supervisor, the control stage, the drive and MRU inputs, the
-control port and its deadman), not over the supervisor alone. ``Runtime.run`` owns its loop, so the loop
-runs in a thread of its own, in lockstep on the virtual clock of :class:`runtime_harness.LockstepRig`
-(the drives' model :class:`helideck.io.drives.LockstepDrives` over ``SimDrives``, the MRU stream
-``ScheduledMru``), and its ``on_tick`` hook hands control back to the state machine after every tick
-the machine asked for: each rule does one thing, then runs the loop a drawn number of ticks; the
-invariants are checked over every tick run so far. Only one of the two threads runs at a time, so an
-example is as deterministic as any lockstep run. The rules (the alphabet):
+signed control port and its deadman), not over the supervisor alone. ``Runtime.run`` owns its loop, so
+the loop runs in a thread of its own, in lockstep on the virtual clock of
+:class:`runtime_harness.LockstepRig` (the drives' model :class:`helideck.io.drives.LockstepDrives` over
+``SimDrives``, stepped 5 ms a step as the rig does with a clock passed in; the MRU stream
+``ScheduledMru``), and the rig's ``on_tick`` hook hands control back to the state machine after every
+tick it asked for: each rule does one thing, then runs the loop a drawn number of ticks, and the
+invariants are checked over every tick run so far (what the tick hook saw: the supervisor's state and
+mode, the set-points sent, the drives' registers, their answers, their model). Only one of the two
+threads runs at a time, so an example is as deterministic as any lockstep run. The rules (the
+alphabet):
 
-* operator commands over the signed control port (``START``, ``STOP``, ``HOLD``, ``HOME``, ``RESET``),
-  each with a drawn role (``viewer`` may only STOP, B6), and the engineer's ``SETPOINT`` (α, β, z,
-  duration; the runtime refuses the ones it must);
-* shortcuts that are sequences of those commands (HOME, wait for READY, START), so that the moving
-  states are reached often;
-* a drive fault injected on an axis, and its cause cleared; a drive power-cycled while the runtime is
-  in FAULT (see *known bugs*: without it a drive fault could never be cleared in lockstep);
-* lost drive answers or a dead link on an axis for ``n`` exchanges (``LockstepDrives.lose``);
-* an MRU silence window (no datagram reaches the runtime: the datagrams due in it are skipped, as
-  ``FaultPlan.silent`` does);
-* console lease loss: the console's keepalive (a STATUS poll every 50 ms) stops (the runtime's deadman,
-  ``runtime.deadman_s``), or the console sends HOLD; and the console coming back;
+* operator commands over the control port (``START``, ``STOP``, ``HOLD``, ``HOME``, ``RESET``), each with a
+  drawn role (a ``viewer`` may only STOP), two of them read in the same tick (two clients), and the
+  engineer's ``SETPOINT`` (α, β, z, duration; the runtime refuses what it must);
+* shortcuts made of those commands (HOME, wait for READY, START; RESET first; HOME before a SETPOINT), so
+  that the moving states are reached often;
+* a drive fault injected on an axis, and its cause removed; the faulted drives power-cycled while the
+  runtime is stopped (without it a drive fault could never be cleared here: F1 below);
+* lost drive answers, or a dead link (requests lost too), on an axis for ``n`` exchanges;
+* an MRU silence window (the datagrams due in it never arrive, as with ``FaultPlan.silent``);
+* console lease loss: its keepalive (a STATUS poll every 50 ms) stops, at any time or while the deck
+  moves under its command (the runtime's deadman, ``runtime.deadman_s`` = 0.5 s), or it sends HOLD; and
+  it comes back;
 * plain waiting.
 
-**The invariants** (checked after every rule, over every tick of the loop). A *motion command* is a
-set-point that reaches a drive (its set-point register changes) while that drive's control word enables
-it without a quick stop (a drive that is disabled or quick-stopping does not follow its set-point: in
-QUICK_STOP and OFF/FAULT the runtime's command follows the measured legs, which is not a motion
-command). The moving states are :data:`helideck.control.supervisor.MOVING_STATES` (HOMING, READY,
-COMPENSATING, HOLD and SETPOINT: the design also moves in HOMING, SETPOINT, HOLD's braking and its ramp
-to neutral, so B9's "COMPENSATING only" is adapted to them).
+**The invariants** (after every rule, over every tick). A *motion command* is a set-point that reaches a
+drive (its set-point register changes) while its control word enables it without a quick stop (a drive
+disabled or quick-stopping does not follow its set-point; in QUICK_STOP, OFF and FAULT the runtime's
+command follows the measured legs, which is therefore no motion command). The moving states are
+:data:`helideck.control.supervisor.MOVING_STATES` (HOMING, READY, COMPENSATING, HOLD, SETPOINT): the design
+moves in HOMING, on a SETPOINT, in HOLD's braking and its ramp to neutral too, so B9's "COMPENSATING
+only" is adapted to them.
 
 (i) A motion command only while the supervisor is in a moving state, not latched, and every drive's last
-    answer (what the runtime read that tick; a missed answer within ``drives.max_missed`` keeps the one
-    before) reports it enabled and not faulted; and while the supervisor is latched or not in a moving
-    state, the control word the runtime writes never enables a drive without a quick stop.
-(ii) After a STOP (it latches, from any role, in any state) or any latching fault, no moving state until
-    RESET, then HOME, then START, in that order: a state leaves QUICK_STOP/FAULT only for OFF and only
-    after an operator's RESET since the latch; HOMING is entered only in the tick of an operator's HOME,
-    COMPENSATING only in the tick of an operator's START (``mru_recovery = "rearm"``), SETPOINT only in
-    the tick of an engineer's SETPOINT, READY only from HOMING. A START while latched is refused, the
-    event log says so (``START_IGNORED`` "... (reset first)" in that tick) and so does its signed answer.
-    From the latch on the legs come to rest within the drives' quick stop (0.25 s allowed) and stay at
-    rest until the next HOMING.
-(iii) Outside a stop (modes QUICK_STOP, DISABLED), the commanded set-points' speed is at most
+    answer (what the runtime read in that tick; a missed answer within ``drives.max_missed`` keeps the
+    one before) reports it enabled and not faulted; and while latched or not in a moving state, every
+    control word the runtime writes disables the drives or quick-stops them.
+(ii) After a STOP (it latches: any role, any state) or any latching fault, no moving state until RESET,
+    then HOME, then START, in that order. Checked per tick against an oracle of the supervisor's
+    transitions (:func:`_reachable`): with the commands read in that tick, each taken or refused, in the
+    supervisor's order, the new state must be reachable; a stop is left only for OFF and only by a
+    RESET read in that tick or pending (0.5 s), HOMING only by a HOME, COMPENSATING only by a START
+    (``mru_recovery = "rearm"``), SETPOINT only by an engineer's SETPOINT. A START while latched is
+    refused, in the event log (``START_IGNORED`` "... (reset first)" in that tick) and in its signed
+    answer. From leaving the moving states the legs are at rest within 0.25 s (the drives' quick stop
+    takes 33 ms) and stay so until the next moving state.
+(iii) Outside a stop (modes QUICK_STOP, DISABLED) the commanded set-points' speed is at most
     ``v_max (1 + 1e-9)`` in every tick; where the runtime limits the acceleration (its ramps: HOMING,
-    HOLD_POSITION, which brakes, and RAMP_NEUTRAL, entered from any of them or from TRACK or SETPOINT),
-    the second difference is at most ``a_max T^2 (1 + 1e-9)``. ``v_max``, ``a_max`` and ``T`` are the
-    runtime's (``rt.v_max``, ``rt.a_max``, ``rt.T``).
+    HOLD_POSITION, which brakes, RAMP_NEUTRAL, entered from one another or from TRACK or SETPOINT) the
+    second difference is at most ``a_max T^2 (1 + 1e-9)``; ``v_max``, ``a_max``, ``T``: ``rt.v_max``,
+    ``rt.a_max``, ``rt.T``.
 (iv) A drive's fault is cleared, in the drives' model's own cycle, only on a rising edge of its
-    fault-reset bit with the cause gone (and such an edge does clear it); the runtime raises the bit only
-    in the tick of an operator's RESET while latched or with a drive fault reported (a RESET while
-    compensating touches nothing).
-(lease) While COMPENSATING or on a SETPOINT, the last authenticated control message is never older
-    than ``runtime.deadman_s``: a lost console gives HOLD (it never resumes on its own, by (ii)).
+    fault-reset bit with the cause gone, and such an edge clears it (:class:`EdgeWatch`); the runtime
+    raises the bit only in the tick of an operator's RESET while latched or with a drive fault reported
+    (a RESET while compensating touches nothing).
+(lease) While COMPENSATING or on a SETPOINT the last authenticated control message is never older than
+    ``runtime.deadman_s``: a lost console gives HOLD (which never resumes on its own, by (ii)).
 
-:class:`DriveModelMachine` is a second, smaller machine over the drives' model alone (random control
-words, set-points, heartbeats or their absence, injected faults): (iv) there in random sequences of
-the bits themselves, which the runtime never produces (it raises the reset bit for one write only).
+:class:`DriveModelMachine` is a second, smaller machine over the drives' model alone: random control
+words (the reset bit held high, raised with the cause present, raised and dropped between two cycles,
+which the runtime never does), faults and their causes, set-points, heartbeats or none (the watchdog),
+lost answers and dead links; (iv) there, and a drive enabled only when asked and not faulted.
 
-**Known bugs** (found by these machines; each has a strict-xfail reproducer at the end of the module,
-and the invariants above leave out exactly what they break, no more):
+**Findings** (of these machines; each has a reproducer at the end of the module on the plain rig):
 
-* F1: the runtime's fault-reset pulse never reaches the drives: in the tick of a RESET it writes
-  ``enable=False, fault_reset=True`` and then, in the same tick, its output stage rewrites the control
-  word (``ctrl_word = None``), so a drive that samples its control word cyclically never sees the bit
-  high; the drive stays faulted and the supervisor's RESET is refused 0.5 s later. (Hence the
-  power-cycle rule above.)
-* F2: in TRACK the command is speed-clamped only; its second difference reaches tens of ``a_max T^2``
-  in a plain compensating run (the reference jumps), so (iii)'s acceleration bound is not asserted in
-  TRACK. F3: the same on entering TRACK or SETPOINT while HOLD still brakes (the fade-in and the
-  set-point trajectory start from zero velocity). F7: a SETPOINT's quintic is checked against the speed
-  limit only, not against ``a_max``.
-* F4: on HOME from OFF the runtime enables the drives and starts the homing ramp in the same tick,
-  before any drive reports enabled; (i) allows that for the first two ticks of HOMING only.
-* F5: HOMING entered while the command moves (HOME from an operator HOLD that still brakes, or from a
-  SETPOINT on its way) resets the command to the measured legs and its velocity to zero: a set-point
-  step of several ``v_max T`` and a second difference of ~200 ``a_max T^2``; (iii) leaves out the tick
-  that enters HOMING and the next.
+Fixed in issue 15 (their tests now pass and the invariants hold without exceptions for them):
 
-``HELIDECK_B9_EXAMPLES`` (an integer) sets the runtime machine's number of examples (default 12, about
-35 s on a loaded two-core machine); ``HELIDECK_B9_STEPS`` its steps per example (default 24).
-"""
+* F1: the runtime's fault-reset pulse never reached a drive: in the tick of a RESET it wrote
+  ``enable=False, fault_reset=True`` and, in the same tick, its output stage wrote the control word
+  again; a drive that samples its control word once a cycle never saw the bit. Now the reset word stands
+  for its whole tick and the next tick's word drops the bit (a one-period rising edge).
+* F4: on HOME from OFF the homing ramp started in the tick of the enable, before any drive reported
+  enabled. Now the command follows the measured legs until every drive reports enabled.
+* F7: a STOP and a RESET read in the same tick: the RESET cleared the STOP it came with, and was answered
+  "nothing to reset". Now the STOP wins and the RESET is refused ("a STOP came in the same tick").
+* F8: a control word lost on a dead link was never written again: a link dead for less than the
+  drive's own watchdog across a quick stop left that drive enabled, following set-points, in FAULT. Now
+  a word some drive did not acknowledge is sent again every tick until all do.
+
+Open (strict xfails; the invariants leave out exactly what each breaks, no more):
+
+* F2: in TRACK the command is clamped in speed only: its second difference exceeds ``a_max T^2`` many
+  times over in a plain compensating run, so (iii)'s acceleration bound is not asserted in TRACK. F3:
+  the same on entering TRACK (or SETPOINT) while HOLD still brakes: the fade-in starts from zero
+  velocity. F6: a SETPOINT's quintic is checked against the speed limit only, not against ``a_max``;
+  so not asserted on a SETPOINT either.
+* F5: HOMING entered while the command moves (HOME from an operator HOLD still braking, or from a
+  SETPOINT on its way) resets the command to the measured legs and its velocity to zero: a step of up to
+  several ``v_max T`` and a second difference of up to ~200 ``a_max T^2``; (iii) leaves out the tick that
+  enters HOMING and the next.
+
+``HELIDECK_B9_EXAMPLES`` sets the runtime machine's number of examples (default 16: about 20-30 s on a
+loaded two-core machine), ``HELIDECK_B9_STEPS`` its steps per example (default 24), and
+``HELIDECK_B9_SHRINK=1`` turns shrinking on (off by default: a shrink takes minutes)."""
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import shutil
@@ -102,12 +116,14 @@ from hypothesis import HealthCheck, Phase, settings
 from hypothesis import strategies as st
 from hypothesis.stateful import RuleBasedStateMachine, invariant, precondition, rule
 
-from helideck.control.supervisor import MOVING_STATES, State
+from helideck.control.supervisor import MOVING_STATES
 from helideck.io.control_msg import MAX_ANSWER, ClientSession, verify
 from helideck.io.drives import CONTROL, HR, from_regs
 from helideck.io.runtime import VirtualClock
 from runtime_harness import LockstepRig, config, free_port
 
+_EXAMPLES = int(os.environ.get("HELIDECK_B9_EXAMPLES", "16"))
+_STEPS = int(os.environ.get("HELIDECK_B9_STEPS", "24"))
 MOVING = {s.value for s in MOVING_STATES}
 LATCH_STATES = {"QUICK_STOP", "FAULT"}
 STOP_MODES = {"QUICK_STOP", "DISABLED"}
@@ -118,11 +134,41 @@ REST_S = 0.25  # the legs at rest within this after a latch (drives' quick stop:
 DEADMAN_S = 0.5
 KEEPALIVE_TICKS = 10  # the console's STATUS poll: every 50 ms at 200 Hz
 ENABLE_LAG_TICKS = 1  # F4: the ticks the runtime commands before the drives' answer shows the enable
+PENDING_RESET_S = 0.5  # the runtime's wait for the drives' faults to clear after a RESET (runtime.py)
 
 
 def _word_moves(word: int) -> bool:
     """A control word with which a drive follows its set-point: enabled, no quick stop."""
     return bool(word & CONTROL["ENABLE"]) and not (word & CONTROL["QUICK_STOP"])
+
+
+def _reachable(prev: str, msgs, reset_ok: bool) -> set:
+    """The states the supervisor may be in after one tick that began in ``prev``, with the commands
+    ``msgs`` read in it: (ii)'s oracle. Each command may be taken or refused (its guards, the MRU, the
+    drives, are not modelled), in the supervisor's order: STOP first, then the others as read, RESET last
+    (the runtime's), then the deadman's HOLD; a trip (a limit, a drive fault, a lost link) may come
+    before them, and the automatic transitions after (homed, the MRU lost, stopped). What no path
+    allows: leaving a stop without a RESET, HOMING without a HOME, COMPENSATING without a START,
+    SETPOINT without an engineer's SETPOINT."""
+    cmds = [c for c, r, _, _ in msgs if (c == "STOP") or (c == "SETPOINT" and r == "engineer")
+            or (c in ("HOME", "START", "HOLD", "RESET") and r in OPERATOR)]
+    seq = [c for c in cmds if c == "STOP"][:1] + [c for c in cmds if c not in ("STOP", "RESET")] + \
+        (["RESET"] if reset_ok else []) + ["HOLD"]
+    hops = {"HOME": ({"OFF", "READY", "SETPOINT", "HOLD"}, "HOMING"),
+            "START": ({"READY", "SETPOINT", "HOLD"}, "COMPENSATING"),
+            "SETPOINT": ({"READY", "SETPOINT", "HOLD"}, "SETPOINT"),
+            "HOLD": ({"COMPENSATING", "SETPOINT", "HOLD"}, "HOLD"),
+            "RESET": (LATCH_STATES, "OFF")}
+    can = {prev, "FAULT" if prev == "FAULT" else "QUICK_STOP"}
+    for c in seq:
+        if c == "STOP":
+            can |= {"FAULT" if s == "FAULT" else "QUICK_STOP" for s in can}
+        else:
+            src, dst = hops[c]
+            if can & src:
+                can.add(dst)
+    auto = {"HOMING": "READY", "COMPENSATING": "HOLD", "QUICK_STOP": "FAULT"}
+    return can | {auto[s] for s in can if s in auto}
 
 
 # ------------------------------------------------------------------------------------ the MRU's silence
@@ -204,7 +250,7 @@ class Lockstep:
     """The runtime in a thread, run tick by tick on the virtual clock: :meth:`step` runs ``n`` ticks
     and returns when the loop waits in its ``on_tick`` hook."""
 
-    def __init__(self, folder: Path, *, offset_m: float = 0.0, duration_s: float = 60.0) -> None:
+    def __init__(self, folder: Path, *, offset_m: float = 0.0, duration_s: float = 90.0) -> None:
         self.port = free_port()
         cfg = config(folder, runtime={"commands": [], "control_port": self.port, "deadman_s": DEADMAN_S},
                      record={"enabled": False})
@@ -335,8 +381,6 @@ class Lockstep:
                 d = self._sock.recv(65536)
             except (BlockingIOError, InterruptedError):
                 return
-            import json
-
             a = json.loads(verify(self.rig.key, d, max_body=MAX_ANSWER))
             self.answers[(a.get("sid"), a.get("ctr"))] = a
 
@@ -354,19 +398,19 @@ class RuntimeMachine(RuleBasedStateMachine):
     def __init__(self) -> None:
         super().__init__()
         self.dir = Path(tempfile.mkdtemp(prefix="b9-"))
-        self.ls = Lockstep(self.dir, offset_m=0.02)
+        # the run's length: at most ~600 ticks (3 s) a step (the shortcuts wait for READY)
+        self.ls = Lockstep(self.dir, offset_m=0.02, duration_s=10.0 + 3.0 * _STEPS)
         rt = self.ls.rt
         self.T, self.v_max, self.a_max = rt.T, rt.v_max, rt.a_max
         self.z_home, self.ranges = rt.z_home, rt.setpoint_ranges
         self.cur = {"i": 0, "ii": 0, "iii": 0, "iv": 0, "lease": 0, "events": 0}
         # (ii)'s model, from the ticks seen
-        self.latch_since: int | None = None  # the tick the current latch began
-        self.reset_since_latch = False
+        self.t_reset = -math.inf  # the last tick an operator's RESET was read
+        self.rest_axis = [-math.inf] * 3  # F8: per drive, at rest from this time on (see (ii))
         self.rest_from: float | None = -math.inf  # the legs must be at rest from this time until HOMING
         self.t_msg = -math.inf  # the last tick an authenticated message was read
         self.start_while_latched: list = []  # (tick, key)
         self.enable_at = [-10 ** 9] * 3  # the tick a drive's control word last became a moving one
-        self.stale_words = 0  # motion commands to a drive the runtime's last control word did not reach (F9)
 
     def teardown(self) -> None:
         self.ls.close()
@@ -378,9 +422,15 @@ class RuntimeMachine(RuleBasedStateMachine):
         self.ls.send(cmd, role)
         self.ls.step(n)
 
-    @rule(a=st.floats(-0.8, 0.8), b=st.floats(-0.8, 0.8), dz=st.floats(-0.05, 0.05), dur=st.floats(0.2, 2.5),
-          role=st.sampled_from(["engineer", "engineer", "operator"]), n=TICKS)
-    def setpoint(self, a, b, dz, dur, role, n):
+    @rule(a=st.floats(-0.4, 0.4), b=st.floats(-0.4, 0.4), dz=st.floats(-0.04, 0.04), dur=st.floats(0.2, 3.0),
+          role=st.sampled_from(["engineer", "engineer", "operator"]), via_home=st.booleans(), n=TICKS)
+    def setpoint(self, a, b, dz, dur, role, via_home, n):
+        """The engineer's set-point (α, β as fractions of their limits, z from home); ``via_home``: HOME
+        and wait for READY first (at most 2 s)."""
+        if via_home:
+            self.ls.send("HOME")
+            self.ls.step(1)
+            self.ls.step_until(lambda ls: ls.state != "HOMING", 400)
         r = self.ranges
         self.ls.send("SETPOINT", role, alpha_rad=a * r["alpha_max_rad"], beta_rad=b * r["beta_max_rad"],
                      z_m=self.z_home + dz, duration_s=dur)
@@ -388,19 +438,19 @@ class RuntimeMachine(RuleBasedStateMachine):
 
     @rule(n=TICKS)
     def home_then_start(self, n):
-        """HOME, wait for READY (at most 3 s), START: the way to the moving states."""
+        """HOME, wait for READY (at most 2 s), START: the way to the moving states."""
         self.ls.send("HOME")
         self.ls.step(1)
-        self.ls.step_until(lambda ls: ls.state != "HOMING", 600)
+        self.ls.step_until(lambda ls: ls.state != "HOMING", 400)
         self.ls.send("START")
         self.ls.step(n)
 
     @rule(n=TICKS)
     def reset_home_start(self, n):
-        """RESET, wait for OFF (at most 1 s), then HOME and START as above."""
+        """RESET, wait for OFF (at most 0.6 s), then HOME and START as above."""
         self.ls.send("RESET")
         self.ls.step(1)
-        self.ls.step_until(lambda ls: ls.state not in LATCH_STATES, 200)
+        self.ls.step_until(lambda ls: ls.state not in LATCH_STATES, 120)
         self.home_then_start(n)
 
     @rule(axis=st.integers(0, 2), n=TICKS)
@@ -439,6 +489,14 @@ class RuntimeMachine(RuleBasedStateMachine):
     def console(self, alive, n):
         """The console's keepalive stops (its lease is lost: the deadman) or comes back."""
         self.ls.console_alive = alive
+        self.ls.step(n)
+
+    @precondition(lambda self: self.ls.state in ("COMPENSATING", "SETPOINT"))
+    @rule(n=st.integers(60, 160))
+    def lease_lost_while_moving(self, n):
+        """The console dies while the deck moves under its command, and nobody else talks for ``n``
+        ticks (the deadman, 100 ticks, expires in most)."""
+        self.ls.console_alive = False
         self.ls.step(n)
 
     @rule(c1=st.sampled_from(["START", "STOP", "HOLD", "HOME", "RESET"]), r1=ROLES,
@@ -485,16 +543,10 @@ class RuntimeMachine(RuleBasedStateMachine):
                 moved = tk.sp_reg[j] != p.sp_reg[j]
                 if not (moved and _word_moves(tk.ctrl_reg[j])):
                     continue
-                if tk.stale[j]:  # F9: the runtime's last control word was lost on a dead link, never sent again
-                    self.stale_words += 1
-                    continue
                 assert tk.state in MOVING and not tk.latched, (tk.k, tk.state, j, "motion command while not moving")
                 ok = all(tk.rep_enabled) and not any(tk.rep_fault)
-                # F4: on HOME the homing ramp starts in the tick the drives are enabled, before their answers
-                # show it (the only enable: OFF to HOMING, which may be homed in the same tick)
-                lag = all(tk.k - e <= ENABLE_LAG_TICKS for e, en in zip(self.enable_at, tk.rep_enabled) if not en)
-                assert ok or lag, (tk.k, tk.state, j, tk.rep_enabled, tk.rep_fault, self.enable_at,
-                                   "motion command to drives that do not all report enabled")
+                assert ok, (tk.k, tk.state, j, tk.rep_enabled, tk.rep_fault, self.enable_at,
+                            "motion command to drives that do not all report enabled")
 
     @invariant()
     def ii_after_a_stop_nothing_moves_until_reset_home_start(self):
@@ -504,43 +556,31 @@ class RuntimeMachine(RuleBasedStateMachine):
             ps = p.state if p is not None else None
             if tk.k == 0:
                 assert tk.state == "OFF" and not tk.latched
-            stop_reset = self._delivered(tk, "STOP", roles={"viewer", "operator", "engineer"})
-            if stop_reset:  # F8: an operator's RESET read in the same tick clears the STOP's latch at once
-                stop_reset = self._delivered(tk, "RESET") and tk.state == "OFF" and not tk.latched
-                assert stop_reset or (tk.latched and tk.state in LATCH_STATES), (tk.k, tk.state, "a STOP did not latch")
-            if tk.latched and (p is None or not p.latched):
-                self.latch_since, self.reset_since_latch = tk.k, False
+            if self._delivered(tk, "RESET"):
+                self.t_reset = tk.t
+            if self._delivered(tk, "STOP", roles={"viewer", "operator", "engineer"}):
+                # (a RESET read in the same tick is refused: the STOP stands)
+                assert tk.latched and tk.state in LATCH_STATES, (tk.k, tk.state, "a STOP did not latch")
             if tk.state not in MOVING and p is not None and ps in MOVING:
                 self.rest_from = tk.t + REST_S
             if tk.latched:
                 assert tk.state in LATCH_STATES, (tk.k, tk.state, "latched in a moving state")
-            if self.latch_since is not None and self._delivered(tk, "RESET"):
-                self.reset_since_latch = True
             if p is not None and p.latched and self._delivered(tk, "START"):
                 for key in tk.msgs:
                     if key[0] == "START" and key[1] in OPERATOR:
                         self.start_while_latched.append((tk.k, key))
-            if ps in LATCH_STATES and tk.state not in LATCH_STATES:
-                assert tk.state == "OFF" and self.reset_since_latch, (tk.k, ps, tk.state, "left a stop without RESET")
-            if p is not None and tk.state != ps:
-                if tk.state == "HOMING":
-                    assert self._delivered(tk, "HOME") and ps in ("OFF", "READY", "SETPOINT", "HOLD"), (tk.k, ps)
-                elif tk.state == "COMPENSATING":
-                    assert self._delivered(tk, "START") and ps in ("READY", "SETPOINT", "HOLD"), (tk.k, ps)
-                elif tk.state == "SETPOINT":
-                    assert self._delivered(tk, "SETPOINT", {"engineer"}) and ps in ("READY", "HOLD"), (tk.k, ps)
-                elif tk.state == "READY":  # homed; or HOME and homed in one tick (the legs already home)
-                    assert ps == "HOMING" or (self._delivered(tk, "HOME") and ps in ("OFF", "SETPOINT", "HOLD")), (tk.k, ps)
-                elif tk.state == "HOLD":
-                    assert ps in ("COMPENSATING", "SETPOINT"), (tk.k, ps)
-                elif tk.state == "OFF":
-                    assert ps in LATCH_STATES or stop_reset, (tk.k, ps)
-            # the legs: at rest within the quick stop after a latch, and until the next HOMING
+            if p is not None:
+                # a RESET acts in its tick, or up to 0.5 s later once the drives' faults have cleared
+                reset_ok = tk.t - self.t_reset <= PENDING_RESET_S + TOL
+                can = _reachable(ps, tk.msgs, reset_ok)
+                assert tk.state in can, (tk.k, ps, tk.state, [m[:2] for m in tk.msgs], reset_ok, "a transition the "
+                                         "commands read in this tick do not allow")
+            # the legs: at rest within the quick stop after a latch, and until the next HOMING (a control
+            # word lost on a dead link is sent again: every drive, the dead link's too once it is back)
             if tk.state in MOVING:
                 self.rest_from = None
             elif self.rest_from is not None and tk.t >= self.rest_from:
-                # (F9: a drive the runtime's last control word never reached is left out: it is still enabled)
-                v = [abs(tk.vel[j]) for j in range(3) if not tk.stale[j]]
+                v = [abs(tk.vel[j]) for j in range(3) if tk.t >= self.rest_axis[j]]
                 assert max(v, default=0.0) < 1e-6, (tk.k, tk.state, tk.vel, tk.ctrl_reg, "legs moving after a stop")
         # a START while latched: refused, in the event log and in its answer
         left = []
@@ -593,7 +633,8 @@ class RuntimeMachine(RuleBasedStateMachine):
             if tk.msgs:
                 self.t_msg = tk.t
             if tk.state in ("COMPENSATING", "SETPOINT"):
-                assert tk.t - self.t_msg <= DEADMAN_S + TOL, (tk.k, tk.state, tk.t - self.t_msg, "no HOLD after the deadman")
+                silent = tk.t - self.t_msg
+                assert silent <= DEADMAN_S + TOL, (tk.k, tk.state, silent, "no HOLD after the deadman")
 
     @invariant()
     def the_event_log_has_no_gap(self):
@@ -602,8 +643,6 @@ class RuntimeMachine(RuleBasedStateMachine):
         self.cur["events"] = len(self.ls.events)
 
 
-_EXAMPLES = int(os.environ.get("HELIDECK_B9_EXAMPLES", "16"))
-_STEPS = int(os.environ.get("HELIDECK_B9_STEPS", "24"))
 # no shrinking unless asked (HELIDECK_B9_SHRINK=1): a shrink of these examples takes minutes on a busy
 # machine; the failing sequence is printed as found
 _PHASES = tuple(Phase) if os.environ.get("HELIDECK_B9_SHRINK") else (Phase.explicit, Phase.reuse, Phase.generate)
@@ -634,13 +673,37 @@ class DriveModelMachine(RuleBasedStateMachine):
     def control_word(self, enable, quick_stop, fault_reset):
         self.bus.control(enable=enable, quick_stop=quick_stop, fault_reset=fault_reset)
 
+    @rule(axis=st.integers(0, 2), held=st.booleans(), gone=st.booleans(), enable=st.booleans(),
+          hold_ms=st.integers(0, 20), drop=st.booleans())
+    def fault_then_reset(self, axis, held, gone, enable, hold_ms, drop):
+        """A fault on an axis while the reset bit is already high (``held``: no edge comes) or low, its
+        cause gone or not, then the bit raised (an edge, unless held) for ``hold_ms`` (0: dropped again
+        before the next cycle when ``drop``), and dropped or left high."""
+        if held:
+            self.bus.control(enable=enable, fault_reset=True)
+            self._run(5, True)
+        self.sd.inject_fault(axis)
+        self._run(5, True)
+        if gone:
+            self.sd.clear_fault_injection(axis)
+        if not held:
+            self.bus.control(enable=enable)
+            self._run(5, True)
+            self.bus.control(enable=enable, fault_reset=True)
+        if hold_ms:
+            self._run(hold_ms, True)
+        if drop:
+            self.bus.control(enable=enable)
+
     @rule(axis=st.integers(0, 2))
     def fault(self, axis):
         self.sd.inject_fault(axis)
 
-    @rule(axis=st.integers(0, 2))
+    @rule(axis=st.one_of(st.none(), st.integers(0, 2)))
     def cause_gone(self, axis):
-        self.sd.clear_fault_injection(axis)
+        """One axis's injected cause goes away, or every axis's (None)."""
+        for i in ([axis] if axis is not None else range(3)):
+            self.sd.clear_fault_injection(i)
 
     @rule(d=st.lists(st.floats(-0.1, 0.1), min_size=3, max_size=3))
     def setpoint(self, d):
@@ -653,6 +716,9 @@ class DriveModelMachine(RuleBasedStateMachine):
     @rule(ms=st.integers(1, 60), heartbeat=st.booleans())
     def run(self, ms, heartbeat):
         """``ms`` of the drives' time, one exchange every 5 ms (with the heartbeat) or reads only (none)."""
+        self._run(ms, heartbeat)
+
+    def _run(self, ms, heartbeat):
         for _ in range(max(1, ms // 5)):
             self.clk.advance(0.005 if ms >= 5 else ms * 1e-3)
             if heartbeat:
@@ -672,7 +738,7 @@ class DriveModelMachine(RuleBasedStateMachine):
                 assert self.edges.seen[i] & CONTROL["ENABLE"] and sd.fault[i] == 0, (i, self.edges.seen, sd.fault)
 
 
-DriveModelMachine.TestCase.settings = settings(max_examples=60, stateful_step_count=30, deadline=None, database=None,
+DriveModelMachine.TestCase.settings = settings(max_examples=100, stateful_step_count=30, deadline=None, database=None,
                                                phases=_PHASES, suppress_health_check=list(HealthCheck))
 test_drive_model_stateful = DriveModelMachine.TestCase
 
@@ -722,7 +788,6 @@ def _home_and_start(rig):
     rig.at(rig.in_state("READY"), lambda r: r.send("START"))
 
 
-@pytest.mark.xfail(strict=True, reason="F1: the fault-reset pulse is overwritten in the same tick; the drive never sees it")
 def test_f1_a_reset_clears_a_drive_fault_whose_cause_is_gone(tmp_path):
     """A drive fault while compensating, its cause removed, then RESET: the drives' fault reset must reach
     the drive, the supervisor's reset follows (OFF). Got: RESET_REFUSED 0.5 s later ("a drive fault is
@@ -767,7 +832,6 @@ def test_f3_start_while_a_hold_still_brakes_keeps_the_acceleration_limit(tmp_pat
         <= lim * (1 + TOL)
 
 
-@pytest.mark.xfail(strict=True, reason="F4: the homing ramp starts before the drives report enabled")
 def test_f4_no_motion_command_before_every_drive_reports_enabled(tmp_path):
     """HOME from OFF with the legs 20 mm from home: no set-point change reaches a drive before every
     drive's answer shows it enabled. Got: the first two ticks of the ramp go out unacknowledged."""
@@ -805,11 +869,12 @@ def test_f5_home_while_a_hold_still_brakes_keeps_the_speed_and_acceleration_limi
     i = next(k for k, r in enumerate(rows) if r[1] == "HOMING" and k > 100)
     step = float(np.max(np.abs(rows[i][2] - rows[i - 1][2])))
     d2 = max(float(np.max(np.abs(rows[j][2] - 2 * rows[j - 1][2] + rows[j - 2][2]))) for j in (i, i + 1))
-    assert step <= v_max * T * (1 + TOL) and d2 <= a_max * T ** 2 * (1 + TOL), (step / (v_max * T), d2 / (a_max * T * T))
+    assert step <= v_max * T * (1 + TOL) and d2 <= a_max * T ** 2 * (1 + TOL), \
+        (step / (v_max * T), d2 / (a_max * T * T))
 
 
-@pytest.mark.xfail(strict=True, reason="F7: a SETPOINT is checked against the speed limit only, not a_max")
-def test_f7_a_short_setpoint_keeps_the_acceleration_limit(tmp_path):
+@pytest.mark.xfail(strict=True, reason="F6: a SETPOINT is checked against the speed limit only, not a_max")
+def test_f6_a_short_setpoint_keeps_the_acceleration_limit(tmp_path):
     """An engineer's SETPOINT of 30 mm heave in 0.2 s (accepted: within the speed check): its quintic's
     second difference within a_max T^2, or the set-point refused. Got: about 1.6 a_max T^2."""
     rig = _rig(tmp_path, duration_s=0.8)
@@ -823,12 +888,12 @@ def test_f7_a_short_setpoint_keeps_the_acceleration_limit(tmp_path):
     assert _second_differences(rows, (sp, sp, sp)) <= rig.rt.a_max * rig.rt.T ** 2 * (1 + TOL)
 
 
-@pytest.mark.xfail(strict=True, reason="F8: a RESET read with a STOP is answered 'nothing to reset' and yet resets")
-def test_f8_a_reset_read_with_a_stop_is_answered_as_it_is_done(tmp_path):
-    """A viewer's STOP and an operator's RESET read in the same tick, READY at rest: the supervisor takes
-    STOP (it latches), then RESET (the legs are still: it clears the latch, OFF; event RESET). The RESET's
-    signed answer must say what happened. Got: ok=False, "nothing to reset (not latched, no drive fault)",
-    decided before the STOP was applied."""
+def test_f7_a_reset_read_with_a_stop_is_refused_and_the_stop_stands(tmp_path):
+    """A viewer's STOP and an operator's RESET read in the same tick, READY at rest: the STOP wins. It
+    latches and stays latched; the RESET is not applied and its signed answer says so ("a STOP came in
+    the same tick: reset again"). Before the fix (finding F7) the supervisor took both, the RESET
+    clearing the STOP it came with, and the RESET was answered "nothing to reset", decided before the
+    STOP was applied."""
     rig = _rig(tmp_path, duration_s=0.6)
     rig.at(0.05, lambda r: r.send("HOME"))
 
@@ -838,22 +903,26 @@ def test_f8_a_reset_read_with_a_stop_is_answered_as_it_is_done(tmp_path):
 
     rig.at(lambda r: r.state() == "READY" and r.clock.now() - r.rt._t0 > 0.3, both)
     rig.run()
-    done = "RESET" in [e["code"] for e in rig.rt.events]
+    codes = [e["code"] for e in rig.rt.events]
+    assert "STOP" in codes and "RESET" not in codes, codes
+    assert rig.summary["latched"] == ["STOP"], rig.summary
     ans = [a for a in rig.answers() if a.get("value") == "RESET" or "reset" in str(a.get("error", ""))]
-    assert done and rig.summary["state"] == "OFF"  # what the supervisor did
-    assert ans and all(a["ok"] for a in ans), ans
+    assert ans and not any(a["ok"] for a in ans) and all("same tick" in a["error"] for a in ans), ans
 
 
-@pytest.mark.xfail(strict=True, reason="F9: a control word lost on a dead link is never sent again")
-def test_f9_every_drive_is_disabled_in_fault_after_a_dead_link_comes_back(tmp_path):
+def test_f8_every_drive_is_disabled_in_fault_after_a_dead_link_comes_back(tmp_path):
     """A dead link to drive 1 for 75 ms while compensating (below the drive's 100 ms watchdog): COMM_LOST,
     a quick stop, FAULT. The quick stop and the disable written while the link was dead never reach drive
     1, and the runtime writes a control word only when the one it wants changes: drive 1 stays enabled
     (control word ENABLE, no quick stop) in FAULT, following the runtime's set-points (which follow the
     measured legs), until a RESET; its status says enabled and nothing checks it."""
     rig = _rig(tmp_path, duration_s=3.0)
+    seen = []
+    rig.each_tick.append(lambda r: seen.append((r.clock.now() - r.rt._t0, r.state(), r.sd.enabled.copy(),
+                                                [int(r.sd._get_hr(i, HR["CONTROL"])[0]) for i in range(3)])))
     _home_and_start(rig)
     rig.at(2.0, lambda r: r.bus.lose(0, 15, request=True))
     rig.run()
     assert rig.summary["state"] == "FAULT" and "COMM_LOST" in rig.summary["latched"]
-    assert not rig.sd.enabled.any(), (rig.sd.enabled, [int(rig.sd._get_hr(i, HR["CONTROL"])[0]) for i in range(3)])
+    late = [(round(t, 3), en.tolist(), w) for t, st_, en, w in seen if t > 2.3 and st_ == "FAULT" and en.any()]
+    assert not late, late[:2]  # (t, drives enabled, their control words)

@@ -369,6 +369,10 @@ class RealClock:
             pass
 
 
+#: ticks after every drive acknowledged the enable word within which a drive may still answer "not
+#: enabled" (its own enable takes a cycle or two); later that is a drive fault (NOT_ENABLED)
+ENABLE_TICKS = 3
+
 class VirtualClock:
     """A virtual monotonic clock for lockstep runs (tests, faster-than-real-time studies): time moves
     only when the loop waits for its next deadline (:meth:`sleep_until`) or when a test spends it
@@ -895,6 +899,8 @@ class Runtime:
         v_cmd = np.zeros(3)
         have_meas = False
         ctrl_word = None
+        reset_tick = False
+        on_ticks = 0  # ticks since the enable word was acknowledged by every drive
         mode_prev = None
         fade_from, t_enter = self.home.copy(), 0.0
         hold_at = self.home.copy()
@@ -1007,8 +1013,15 @@ class Runtime:
                 L = np.array([st.position_m if (ok and st) else np.nan for ok, st in reads])
                 V = np.array([st.velocity_m_s if (ok and st) else 0.0 for ok, st in reads])
                 F = np.array([st.force_N if (ok and st and math.isfinite(st.force_N)) else 0.0 for ok, st in reads])
-                fault = tuple(bool(st.fault) if (ok and st) else False for ok, st in reads)
-                codes = tuple(st.fault_code if (ok and st) else "NO_ANSWER" for ok, st in reads)
+                # a drive that answers "not enabled" three ticks after its enable was acknowledged, without a
+                # fault of its own (its safe torque off, a local stop), is a drive fault: the legs are under
+                # command and one of them is not (REFERENCES.md A7)
+                dropped = tuple(bool(ok and st and not st.enabled and not st.fault) and on_ticks >= ENABLE_TICKS
+                                for ok, st in reads)
+                fault = tuple(bool(st.fault) or d_ if (ok and st) else False for (ok, st), d_ in zip(reads, dropped))
+                drives_on = all(bool(ok and st and st.enabled and not st.fault) for ok, st in reads)
+                codes = tuple(("NOT_ENABLED" if d_ else st.fault_code) if (ok and st) else "NO_ANSWER"
+                              for (ok, st), d_ in zip(reads, dropped))
                 if codes != codes_prev:
                     rec.event("DRIVE_STATUS", f"drive fault codes {list(codes)}", t_mono=now, codes=list(codes))
                     codes_prev = codes
@@ -1124,15 +1137,26 @@ class Runtime:
                 for c in cmds:
                     w, r_ = who_of.get(c, ("auto-start", None))
                     rec.event("COMMAND", f"{c} by {w}" + (f" ({r_})" if r_ else ""), t_mono=now, command=c, who=w, role=r_)
-                reset_refused = ("nothing to reset (not latched, no drive fault)"
-                                 if ("RESET" in cmds and not sup.latched and not any(fault)) else None)
-                if "RESET" in cmds and not reset_refused:
+                reset_refused = None
+                if "RESET" in cmds:
+                    # a STOP in the same tick wins (it is applied, the RESET is not: the operator resets again);
+                    # a RESET with nothing latched and no drive fault is refused and touches nothing
+                    if "STOP" in cmds:
+                        reset_refused = "a STOP came in the same tick: reset again"
+                    elif not sup.latched and not any(fault):
+                        reset_refused = "nothing to reset (not latched, no drive fault)"
+                    if reset_refused:
+                        cmds = [c for c in cmds if c != "RESET"]
+                if "RESET" in cmds:
                     # the drives' fault reset first (it disables them: only in a stop, or with a drive faulted
-                    # while OFF), the supervisor's reset when they are clear; a RESET while compensating is
-                    # refused and touches nothing
+                    # while OFF), the supervisor's reset when they are clear. The reset bit is held for this
+                    # whole tick (the outputs below leave the control word alone) and dropped by the next
+                    # tick's word: the drive sees a rising edge of one period, not a bit overwritten within
+                    # microseconds by the tick's own control word (the B9 stateful test's finding F1)
                     auto.clear()
-                    bus.control(enable=False, fault_reset=True)
-                    ctrl_word = None
+                    ok_ = bus.control(enable=False, fault_reset=True)
+                    ctrl_word = ("reset",) if all(ok_) else None
+                    reset_tick = True
                     pending_reset = now + 0.5
                     cmds = [c for c in cmds if c != "RESET"]
                 if pending_reset is not None and (not any(fault) or now >= pending_reset):
@@ -1171,8 +1195,11 @@ class Runtime:
                 if mode is Mode.HOMING:
                     if mode_prev is not Mode.HOMING:
                         L_cmd, v_cmd = L_use.copy(), np.zeros(3)
-                    L_cmd, v_cmd = ramp_step(L_cmd, v_cmd, self.home, cfg.supervisor.homing_speed_fraction * self.v_max,
-                                             self.a_max, T)
+                    # the ramp begins once every drive reports enabled (F4); until then the set-point stays
+                    # where the legs were when HOMING began
+                    if drives_on:
+                        L_cmd, v_cmd = ramp_step(L_cmd, v_cmd, self.home, cfg.supervisor.homing_speed_fraction * self.v_max,
+                                                 self.a_max, T)
                 elif mode is Mode.TRACK and ref is not None:
                     if mode_prev is not Mode.TRACK:
                         fade_from, t_enter = L_cmd.copy(), now
@@ -1208,9 +1235,14 @@ class Runtime:
                 # ---- 5. outputs
                 stage = "drives-out"
                 word = ("off",) if mode is Mode.DISABLED else (("stop",) if mode is Mode.QUICK_STOP else ("on",))
-                if word != ctrl_word:
-                    bus.control(enable=word != ("off",), quick_stop=word == ("stop",))
-                    ctrl_word = word
+                if reset_tick:
+                    reset_tick = False  # the fault-reset word stands for this tick
+                elif word != ctrl_word:
+                    # a word some drive did not acknowledge is sent again next tick (a quick stop lost on a
+                    # link that came back within the drives' watchdog must still reach them: finding F8)
+                    ok_ = bus.control(enable=word != ("off",), quick_stop=word == ("stop",))
+                    ctrl_word = word if all(ok_) else None
+                on_ticks = on_ticks + 1 if ctrl_word == ("on",) else 0
                 cmd_hist.append(L_cmd.copy())
                 if has_cycle:
                     cyc = bus.cycle(L_cmd)
