@@ -83,7 +83,8 @@ def check_table(text: str, root: Path = ROOT) -> list[str]:
                 sources[path] = path.read_text(encoding="utf-8") if path.is_file() else ""
             if not path.is_file():
                 problems.append(f"{where}: {m.group(1)} does not exist")
-            elif not re.search(rf"^\s*(?:async\s+)?def {re.escape(m.group(2))}\(", sources[path], re.M):
+            elif not re.search(rf"^\s*(?:async\s+)?def {re.escape(m.group(2))}\(|^{re.escape(m.group(2))} = \w+\.TestCase$",
+                               sources[path], re.M):  # a def, or a hypothesis state machine's TestCase
                 problems.append(f"{where}: {m.group(1)} has no def {m.group(2)}")
     c = COUNTS.search(text)
     if c is None:
