@@ -97,6 +97,20 @@ class ProcLa23:
             self.stop()
             raise RuntimeError(f"sim-la23 did not start: {first!r}")
         self.path = first.split(" on ", 1)[1].strip()
+        # ready when it answers: its first answer can wait for the plant model's start-up in that process
+        from helideck.io.la23_ascii import AsciiDriveBus
+
+        t0 = time.monotonic()
+        while True:
+            probe = AsciiDriveBus(self.path, timeout_s=0.5)
+            try:
+                if probe.connect():
+                    break
+            finally:
+                probe.close()
+            if time.monotonic() - t0 > 30.0 or self.proc.poll() is not None:
+                self.stop()
+                raise RuntimeError("sim-la23 does not answer")
 
     def stop(self) -> None:
         if self.proc.poll() is None:

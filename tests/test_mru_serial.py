@@ -142,7 +142,8 @@ def test_frozen_stream_turns_frozen_and_silence_turns_stale(samples, pty_pair, f
         t = np.array([c.t_rx for c in got])
         v = np.array([c.verdict for c in got])
         fz = (t >= 2.0) & (t < 4.0)
-        assert np.all(v[fz][:9] == "VALID") and np.all(v[fz][9:] == "FROZEN") and fz.sum() > 20
+        # FROZEN once the identical samples span stale_s (the 6th at 50 Hz), before frozen_n's 10th
+        assert np.all(v[fz][:5] == "VALID") and np.all(v[fz][5:] == "FROZEN") and fz.sum() > 20, v[fz][:12]
         assert np.all(v[~fz] == "VALID")
         last = sched[-1][0]
         assert rx.current(last + 0.05)[0] == "VALID"
