@@ -8,10 +8,12 @@ START."""
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -121,6 +123,36 @@ def _top_residual(rec, sc_path, t0_mono):
     return np.degrees(out), np.degrees(b[:, 3:5]), np.degrees(rate)
 
 
+def _calibration_ms() -> float:
+    """A fixed CPU workload's time [ms] in this process (about 2 ms on the CI machine at rest): the
+    machine's speed, measured beside the loopback run."""
+    t0 = time.perf_counter()
+    x = 0
+    for i in range(60_000):
+        x += i * i % 7
+    return (time.perf_counter() - t0) * 1e3
+
+
+class _Calibrator(threading.Thread):
+    """The calibration workload every 0.5 s while the loopback runs: its median against the median
+    measured before the peers started is how much slower the machine ran (1.0: as at rest)."""
+
+    def __init__(self) -> None:
+        super().__init__(daemon=True)
+        self.base = float(np.median([_calibration_ms() for _ in range(15)]))
+        self.samples: list[float] = []
+        self._halt = threading.Event()
+
+    def run(self) -> None:
+        while not self._halt.wait(0.5):
+            self.samples.append(_calibration_ms())
+
+    def slowdown(self) -> float:
+        self._halt.set()
+        self.join(5)
+        return float(np.median(self.samples)) / self.base if self.samples else math.nan
+
+
 @pytest.fixture
 def peers():
     procs = []
@@ -148,6 +180,7 @@ def test_loopback_compensates_like_the_offline_simulation(tmp_path, peers):
 
     sc_path = _scenario(tmp_path)
     mru_port, drives_port, control_port = free_port(), free_port(), free_port()
+    cal = _Calibrator()  # the machine's speed at rest, before the peers start
     sd = peers("sim-drives", "--port", str(drives_port), "--scenario", str(sc_path), "--duration", "120")
     _wait_line(sd, "listening", 120)
     # 50 Hz: three processes share the 2 cores of the CI machine; at 200 Hz the runtime overran on 37-500
@@ -158,7 +191,9 @@ def test_loopback_compensates_like_the_offline_simulation(tmp_path, peers):
     rt = peers("run", "--config", str(cfg), "--json")
     _wait_state(control_port, "READY", 60, _key(tmp_path))
     mru = peers("sim-mru", "--port", str(mru_port), "--scenario", str(sc_path), "--duration", str(DURATION), "--json")
+    cal.start()  # and while the stream runs
     out, err = mru.communicate(timeout=DURATION + 60)
+    slow = cal.slowdown()
     t0_mono = json.loads(out)["t0_mono"]
     out, err = rt.communicate(timeout=60)
     assert rt.returncode == 0, err[-2000:]
@@ -177,6 +212,22 @@ def test_loopback_compensates_like_the_offline_simulation(tmp_path, peers):
         print("event", round(e["t_mono"] - t0_mono, 3), e["code"], e.get("text"))
     print(f"\nloopback top roll/pitch std {s_rt} deg, offline {s_off} deg; ship {ship.std(axis=0)} / "
           f"{ship_off.std(axis=0)}; loop {summary['period_ms']}, overruns {summary['overruns']}, drive bus {summary['drives']}")
+    # the calibration of this run: a comparison with the offline job needs a loop that kept its period.
+    # On the shared 2-core CI machine a run now and then finds the machine slow throughout (one of the
+    # session's repeat runs: the period's median 20.7 ms at 20 ms, 325 overruns of ~2300 ticks, against
+    # 18-46 in the others). A loop that did not keep its period on a machine that ran as fast as at rest
+    # (a fixed workload beside it, `slow` its median ratio) is the runtime's failure; on a machine
+    # measurably slower (> 1.3 x) the residual would measure the machine: the run says so and compares
+    # nothing
+    ticks = max(1, summary["ticks"])
+    late = summary["period_ms"]["p50"] > 1.02e3 / RATE or summary["overruns"] > 0.05 * ticks
+    print(f"calibration: the machine ran {slow:.2f} x slower than at rest; loop {summary['period_ms']}, "
+          f"overruns {summary['overruns']} in {ticks} ticks")
+    if late and slow > 1.3:
+        pytest.skip(f"the machine ran {slow:.2f} x slower than at rest during the run (period p50 "
+                    f"{summary['period_ms']['p50']:.3g} ms, {summary['overruns']} overruns in {ticks} ticks): no comparison")
+    assert not late, (f"the loop did not keep {RATE:g} Hz on a machine at {slow:.2f} x its speed at rest", summary["period_ms"],
+                      summary["overruns"], ticks)
     # the same sea reached both: the uncompensated base motion agrees
     assert np.allclose(ship.std(axis=0), ship_off.std(axis=0), rtol=0.03), \
         (summary["telemetry"], [(e["code"], round(e["t_mono"] - t0_mono, 3)) for e in rec.events][:40])
