@@ -75,7 +75,8 @@ Fixed in issue 15 (their tests now pass and the invariants hold without exceptio
   again; a drive that samples its control word once a cycle never saw the bit. Now the reset word stands
   for its whole tick and the next tick's word drops the bit (a one-period rising edge).
 * F4: on HOME from OFF the homing ramp started in the tick of the enable, before any drive reported
-  enabled. Now the command follows the measured legs until every drive reports enabled.
+  enabled. Now the set-point stays where the legs were until every drive reports enabled (and a drive
+  that answers "not enabled" 0.5 s after acknowledging its enable is a drive fault, NOT_ENABLED).
 * F7: a STOP and a RESET read in the same tick: the RESET cleared the STOP it came with, and was answered
   "nothing to reset". Now the STOP wins and the RESET is refused ("a STOP came in the same tick").
 * F8: a control word lost on a dead link was never written again: a link dead for less than the
@@ -96,7 +97,9 @@ Open (strict xfails; the invariants leave out exactly what each breaks, no more)
 
 ``HELIDECK_B9_EXAMPLES`` sets the runtime machine's number of examples (default 16: about 20-30 s on a
 loaded two-core machine), ``HELIDECK_B9_STEPS`` its steps per example (default 24), and
-``HELIDECK_B9_SHRINK=1`` turns shrinking on (off by default: a shrink takes minutes)."""
+``HELIDECK_B9_SHRINK=1`` turns shrinking on (off by default: a shrink takes minutes). The examples are
+derandomized (the same every run, as every random test of the suite); ``HELIDECK_B9_RANDOM=1`` draws new
+ones."""
 
 from __future__ import annotations
 
@@ -646,8 +649,12 @@ class RuntimeMachine(RuleBasedStateMachine):
 # no shrinking unless asked (HELIDECK_B9_SHRINK=1): a shrink of these examples takes minutes on a busy
 # machine; the failing sequence is printed as found
 _PHASES = tuple(Phase) if os.environ.get("HELIDECK_B9_SHRINK") else (Phase.explicit, Phase.reuse, Phase.generate)
+# derandomized: the suite runs the same examples every time (a seed of hypothesis's own, from the test);
+# HELIDECK_B9_RANDOM=1 explores new ones
+_DERANDOMIZE = os.environ.get("HELIDECK_B9_RANDOM") != "1"
 RuntimeMachine.TestCase.settings = settings(max_examples=_EXAMPLES, stateful_step_count=_STEPS, deadline=None,
-                                            database=None, phases=_PHASES, suppress_health_check=list(HealthCheck))
+                                            database=None, phases=_PHASES, suppress_health_check=list(HealthCheck),
+                                            derandomize=_DERANDOMIZE)
 test_runtime_stateful = RuntimeMachine.TestCase
 
 
@@ -739,6 +746,7 @@ class DriveModelMachine(RuleBasedStateMachine):
 
 
 DriveModelMachine.TestCase.settings = settings(max_examples=100, stateful_step_count=30, deadline=None, database=None,
+                                               derandomize=_DERANDOMIZE,
                                                phases=_PHASES, suppress_health_check=list(HealthCheck))
 test_drive_model_stateful = DriveModelMachine.TestCase
 

@@ -369,9 +369,11 @@ class RealClock:
             pass
 
 
-#: ticks after every drive acknowledged the enable word within which a drive may still answer "not
-#: enabled" (its own enable takes a cycle or two); later that is a drive fault (NOT_ENABLED)
-ENABLE_TICKS = 3
+#: time after every drive acknowledged the enable word within which a drive may still answer "not
+#: enabled" [s]: a CiA 402 drive passes Switched on -> Operation enabled in a few cycles, or after its
+#: holding brake has released (100-300 ms are common); later, "not enabled" is a drive fault (NOT_ENABLED).
+#: ASSUMED: no data sheet of the project's drives gives it
+ENABLE_S = 0.5
 
 class VirtualClock:
     """A virtual monotonic clock for lockstep runs (tests, faster-than-real-time studies): time moves
@@ -901,6 +903,8 @@ class Runtime:
         ctrl_word = None
         reset_tick = False
         on_ticks = 0  # ticks since the enable word was acknowledged by every drive
+        enabled_seen = False  # every drive has reported enabled since then
+        drv_enabled = [False, False, False]
         mode_prev = None
         fade_from, t_enter = self.home.copy(), 0.0
         hold_at = self.home.copy()
@@ -1013,13 +1017,17 @@ class Runtime:
                 L = np.array([st.position_m if (ok and st) else np.nan for ok, st in reads])
                 V = np.array([st.velocity_m_s if (ok and st) else 0.0 for ok, st in reads])
                 F = np.array([st.force_N if (ok and st and math.isfinite(st.force_N)) else 0.0 for ok, st in reads])
-                # a drive that answers "not enabled" three ticks after its enable was acknowledged, without a
-                # fault of its own (its safe torque off, a local stop), is a drive fault: the legs are under
-                # command and one of them is not (REFERENCES.md A7)
-                dropped = tuple(bool(ok and st and not st.enabled and not st.fault) and on_ticks >= ENABLE_TICKS
-                                for ok, st in reads)
+                # a drive that answers "not enabled" once every drive has reported enabled, or ENABLE_S after
+                # its enable was acknowledged, without a fault of its own (its safe torque off, a local stop),
+                # is a drive fault: the legs are under command and one of them is not (REFERENCES.md A7)
+                dropped = tuple(bool(ok and st and not st.enabled and not st.fault) and on_ticks > 0
+                                and (enabled_seen or on_ticks * T >= ENABLE_S) for ok, st in reads)
                 fault = tuple(bool(st.fault) or d_ if (ok and st) else False for (ok, st), d_ in zip(reads, dropped))
-                drives_on = all(bool(ok and st and st.enabled and not st.fault) for ok, st in reads)
+                # each drive's last answered enable (a missed answer says nothing about it)
+                drv_enabled = [bool(st.enabled and not st.fault) if (ok and st) else e_
+                               for (ok, st), e_ in zip(reads, drv_enabled)]
+                drives_on = all(drv_enabled)
+                enabled_seen = on_ticks > 0 and (enabled_seen or drives_on)  # since the enable word went out
                 codes = tuple(("NOT_ENABLED" if d_ else st.fault_code) if (ok and st) else "NO_ANSWER"
                               for (ok, st), d_ in zip(reads, dropped))
                 if codes != codes_prev:
@@ -1200,6 +1208,8 @@ class Runtime:
                     if drives_on:
                         L_cmd, v_cmd = ramp_step(L_cmd, v_cmd, self.home, cfg.supervisor.homing_speed_fraction * self.v_max,
                                                  self.a_max, T)
+                    else:  # held: the ramp starts again from rest (a drive that dropped out mid-ramp is a fault)
+                        v_cmd = np.zeros(3)
                 elif mode is Mode.TRACK and ref is not None:
                     if mode_prev is not Mode.TRACK:
                         fade_from, t_enter = L_cmd.copy(), now
