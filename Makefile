@@ -7,7 +7,7 @@ STAMP  := $(VENV)/.installed
 OUT    ?= out
 NPROC  ?= $(shell nproc 2>/dev/null || echo 2)
 
-.PHONY: demo reproduce test bench venv clean browser console fuzz
+.PHONY: demo reproduce test test-long bench venv clean browser console fuzz
 
 $(STAMP): requirements.lock pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -44,8 +44,13 @@ browser:
 test: $(STAMP)
 	@$(PY) tools/warm_numba.py & warm=$$!; $(MAKE) --no-print-directory browser; b=$$?; wait $$warm; w=$$?; \
 	  [ $$b = 0 ] && [ $$w = 0 ]
-	$(PY) -m pytest -q -n $(NPROC) -m "not realtime" --durations=15
-	$(PY) -m pytest -q -m realtime --durations=15
+	$(PY) -m pytest -q -n $(NPROC) -m "not realtime and not long" --durations=15
+	$(PY) -m pytest -q -m "realtime and not long" --durations=15
+
+# the end-to-end jobs and the benchmarks' smoke runs at full size (the whole `helideck reproduce`, the
+# benchmarks' quick modes, the 1e5-run atheris campaigns): not in `make test`, which must stay short
+test-long: $(STAMP)
+	$(PY) -m pytest -q -n $(NPROC) -m long --durations=15
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_kinematics.py

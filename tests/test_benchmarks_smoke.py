@@ -5,6 +5,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -20,6 +22,7 @@ def test_bench_kinematics_quick_runs():
     assert res["fk_batch"]["ok_fraction"] > 0.9
 
 
+@pytest.mark.long  # make test-long (issue 20: the suite's time)
 def test_bench_waves_quick_runs():
     p = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_waves.py"), "--quick"],
                        capture_output=True, text=True, timeout=300)
@@ -36,6 +39,7 @@ def test_bench_waves_quick_runs():
     assert c["ours_sea_state_deck_motion_s"] > 0 and c["ratio_naive_over_ours"] > 0
 
 
+@pytest.mark.long  # make test-long (issue 20: the suite's time)
 def test_bench_operability_quick_runs():
     p = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_operability.py"), "--quick"],
                        capture_output=True, text=True, timeout=300)
@@ -48,6 +52,7 @@ def test_bench_operability_quick_runs():
     assert "cpu" in res["machine"]
 
 
+@pytest.mark.long  # make test-long (issue 20: the suite's time)
 def test_bench_campaign_smoke_runs():
     """The campaign benchmark on real 1- and 2-worker LocalClusters (tiny: its figures are not checked)."""
     p = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_campaign.py"), "--smoke"],
@@ -62,6 +67,7 @@ def test_bench_campaign_smoke_runs():
     assert pr["cases"] == 100 * 24 * 3 * 10 and pr["cost_per_case_s"] > 0 and pr["wall_hours_on_N_workers"]["64"] > 0
 
 
+@pytest.mark.long  # make test-long (issue 20: the suite's time)
 def test_bench_optimise_quick_runs():
     p = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_optimise.py"), "--quick"],
                        capture_output=True, text=True, timeout=600)

@@ -184,6 +184,7 @@ def test_console_script_subprocess_no_traceback(tmp_path):
     assert p.stderr.count("\n") == 1
 
 
+@pytest.mark.long  # the whole `helideck reproduce` (70 s on a fresh clone): make test-long; the tables' values are tested one by one
 def test_reproduce_writes_every_table(tmp_path, capsys):
     out = tmp_path / "rep"
     rc, stdout, _ = run(capsys, "reproduce", "--out", str(out), "--json")

@@ -454,6 +454,7 @@ def test_receiver_classifies_fuzzed_datagrams(fmt):
 
 # ------------------------------------------------------------------ atheris (coverage guided)
 @pytest.mark.skipif(importlib.util.find_spec("atheris") is None, reason="atheris is not installed")
+@pytest.mark.long  # make test-long and make fuzz; the corpus regression runs in make test
 def test_atheris_campaigns_1e5_runs(tmp_path):
     """One libFuzzer campaign per parser, 1e5 runs each, seed 1, in three concurrent subprocesses: each
     exits 0 having done all its runs (a violated invariant or a foreign exception would be a crash)."""

@@ -25,8 +25,8 @@ from helideck.io.drives import DriveBus
 from runtime_harness import free_port, send_command
 
 EXE = str(Path(sys.executable).with_name("helideck"))
-DURATION = 40.0
-WINDOW = (14.0, 38.0)
+DURATION = 30.0
+WINDOW = (14.0, 28.0)
 RATE = 50.0  # the loopback comparison's control rate (see the test)  # after the fades (base 2 s, compensation 4 s) and the washout's start
 
 

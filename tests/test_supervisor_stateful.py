@@ -95,7 +95,7 @@ Open (strict xfails; the invariants leave out exactly what each breaks, no more)
   several ``v_max T`` and a second difference of up to ~200 ``a_max T^2``; (iii) leaves out the tick that
   enters HOMING and the next.
 
-``HELIDECK_B9_EXAMPLES`` sets the runtime machine's number of examples (default 16: about 20-30 s on a
+``HELIDECK_B9_EXAMPLES`` sets the runtime machine's number of examples (default 10: about 15-20 s on a
 loaded two-core machine), ``HELIDECK_B9_STEPS`` its steps per example (default 24), and
 ``HELIDECK_B9_SHRINK=1`` turns shrinking on (off by default: a shrink takes minutes). The examples are
 derandomized (the same every run, as every random test of the suite); ``HELIDECK_B9_RANDOM=1`` draws new
@@ -125,7 +125,7 @@ from helideck.io.drives import CONTROL, HR, from_regs
 from helideck.io.runtime import VirtualClock
 from runtime_harness import LockstepRig, config, free_port
 
-_EXAMPLES = int(os.environ.get("HELIDECK_B9_EXAMPLES", "16"))
+_EXAMPLES = int(os.environ.get("HELIDECK_B9_EXAMPLES", "10"))
 _STEPS = int(os.environ.get("HELIDECK_B9_STEPS", "24"))
 MOVING = {s.value for s in MOVING_STATES}
 LATCH_STATES = {"QUICK_STOP", "FAULT"}
