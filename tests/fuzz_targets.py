@@ -843,8 +843,9 @@ def ref_command(body: bytes) -> dict | None:
 
 
 def ref_fresh(m: dict) -> bool:
-    """ReplayGuard on a fresh session: every authentication field present, time within 30 s of the clock."""
-    return all(m[k] is not None for k in _AUTH_KEYS) and abs(m["t"] - FUZZ_NOW) <= 30.0
+    """ReplayGuard on a fresh session: every authentication field present, time within 30 s of the clock
+    (any time for a STOP: a clock step must never block a stop, issue 15 A13)."""
+    return all(m[k] is not None for k in _AUTH_KEYS) and (abs(m["t"] - FUZZ_NOW) <= 30.0 or m.get("cmd") == "STOP")
 
 
 def _typed(d: dict) -> dict:

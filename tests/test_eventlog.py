@@ -101,3 +101,104 @@ def test_kill_minus_9_loses_no_acknowledged_event(tmp_path):
         assert len(seqs) >= total + len(acked)
         total = len(seqs)
     assert total > 20
+
+
+class _PowerCut(Exception):
+    """The machine loses power here (raised from inside a write or an fsync)."""
+
+
+def test_power_loss_keeps_every_acknowledged_event_and_each_append_is_fsynced(tmp_path, monkeypatch):
+    """C3, a simulated power loss (a kill keeps the page cache; a power cut does not). ``os.write`` and
+    ``os.fsync`` are wrapped: each fsync of the log records the file's size, the durable part. Each of
+    60 trials appends until a power cut at a random point (inside a write, after part of the line, or
+    between the write and its fsync), then the file is cut back to its last fsynced size plus a random
+    part of what came after it (the page cache partly written back), and the log is reopened.
+    Asserted: (a) every append returns only after an fsync of the log that covers its whole line (the
+    fsync count equals the acknowledged appends); (b) after each cut every acknowledged event is
+    present, the sequence is gap-free, and the next writer continues it."""
+    rng = np.random.default_rng(437)
+    p = tmp_path / "events.jsonl"
+    real_write, real_fsync = os.write, os.fsync
+    state = {"fd": None, "synced": 0, "fsyncs": 0, "cut": None}
+
+    def write(fd, data):
+        if fd == state["fd"] and state["cut"] == "write":
+            k = int(rng.integers(0, len(data)))
+            real_write(fd, bytes(data[:k]))
+            raise _PowerCut
+        return real_write(fd, data)
+
+    def fsync(fd):
+        if fd == state["fd"]:
+            if state["cut"] == "fsync":
+                raise _PowerCut
+            real_fsync(fd)
+            state["synced"] = os.fstat(fd).st_size
+            state["fsyncs"] += 1
+            return None
+        return real_fsync(fd)
+
+    monkeypatch.setattr(os, "write", write)
+    monkeypatch.setattr(os, "fsync", fsync)
+    acked: list[int] = []
+    for trial in range(60):
+        log = EventLog(p)
+        state.update(fd=log._fd, synced=os.fstat(log._fd).st_size, fsyncs=0, cut=None)
+        n_ok = int(rng.integers(0, 12))
+        for k in range(n_ok):
+            seq = log.append("TICK", "y" * int(rng.integers(0, 200)), t_mono=k * 0.01, trial=trial)
+            assert state["synced"] == os.fstat(log._fd).st_size  # (a) the whole line is durable
+            acked.append(seq)
+        assert state["fsyncs"] == n_ok
+        state["cut"] = ("write", "fsync")[trial % 2]
+        with pytest.raises(_PowerCut):
+            log.append("LAST", "never acknowledged", t_mono=1.0)
+        size = os.fstat(log._fd).st_size
+        keep = state["synced"] + int(rng.integers(0, size - state["synced"] + 1))  # page cache partly lost
+        state["cut"] = None
+        os.close(log._fd)  # the power cut: the process is gone
+        os.truncate(p, keep)
+        rec = EventLog(p)  # recovery
+        rec.close()
+        seqs = [e["seq"] for e in read_events(p)]
+        assert seqs == list(range(len(seqs))), f"trial {trial}: gap in the sequence"
+        assert set(acked) <= set(seqs), f"trial {trial}: acknowledged events lost"
+        assert len(seqs) <= len(acked) + 1  # at most the one unacknowledged event survived whole
+        acked = seqs  # a surviving unacknowledged event is part of the log from now on
+    assert len(acked) > 100
+
+
+def test_a_failed_append_leaves_no_torn_line_and_no_repeated_number(tmp_path, monkeypatch):
+    """A disk error in the middle of an append (ENOSPC after part of the line, or from fsync) takes the
+    line back: the append raises, the next one gets the same number, and the file reads gap-free
+    without a reopen. Before issue 15 the partial line stayed, the retry was written after it, and the
+    log no longer read (a damaged line inside: LogCorruptError)."""
+    import errno
+
+    p = tmp_path / "events.jsonl"
+    real_write, real_fsync = os.write, os.fsync
+    with EventLog(p) as log:
+        log.append("A")
+        fail = {"what": None}
+
+        def write(fd, data):
+            if fd == log._fd and fail["what"] == "write":
+                real_write(fd, bytes(data[: len(data) // 2]))
+                raise OSError(errno.ENOSPC, "No space left on device (simulated)")
+            return real_write(fd, data)
+
+        def fsync(fd):
+            if fd == log._fd and fail["what"] == "fsync":
+                raise OSError(errno.EIO, "I/O error (simulated)")
+            return real_fsync(fd)
+
+        monkeypatch.setattr(os, "write", write)
+        monkeypatch.setattr(os, "fsync", fsync)
+        for what in ("write", "fsync"):
+            fail["what"] = what
+            with pytest.raises(OSError):
+                log.append("B", "retried")
+            fail["what"] = None
+            assert [e["seq"] for e in read_events(p)] == list(range(log.next_seq))
+        assert log.append("B", "retried") == 1
+    assert [(e["seq"], e["code"]) for e in read_events(p)] == [(0, "A"), (1, "B")]

@@ -125,7 +125,7 @@ def _row_line(text: str, rid: str) -> str:
      "status 'mostly' is not one of"),
     (lambda t: t.replace("| D2 |", "| D3 |", 1), "row 'D3' is not an item"),
     (lambda t: t.replace("**Counts:** covered ", "**Counts:** covered 1"), "summary counts"),
-    (lambda t: t.replace(_row_line(t, "A13"), _row_line(t, "A13").replace(" | partial |", " | partial | extra |", 1)),
+    (lambda t: t.replace(_row_line(t, "A6"), _row_line(t, "A6").replace(" | partial |", " | partial | extra |", 1)),
      "cells, the header has"),
 ])
 def test_the_check_fails_on_a_doctored_table(doctor, expect):

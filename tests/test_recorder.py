@@ -98,6 +98,61 @@ def test_round_trip_bits_times_and_field_names(tmp_path):
     assert np.array_equal(_bits(rows[:, 1]), _bits([sig[i][1][0] for i in range(i0, i0 + len(rows))]))
 
 
+def test_every_closed_file_has_summary_statistics_equal_to_the_writers_counts_and_rotates_by_size(tmp_path):
+    """C2. 1.5 s at 1 kHz on 3 channels, a new file every 16 KiB (rotation by size; by time off). Every
+    file, read with the mcap library alone (not the project's reader), has a footer and a summary
+    with CRCs checked, and its Statistics record equals what its chunks hold: the message count, and
+    the count per channel. Summed over the files, the rows of each channel equal what the writer
+    recorded (its ``records`` counter). Every file but the last was closed at >= 16 KiB, none
+    exceeds it by more than one chunk and a summary."""
+    from mcap.reader import make_reader
+
+    folder = tmp_path / "rec"
+    n, limit = 1500, 16384
+    with Recorder(folder, file_s=600.0, file_bytes=limit, flush_s=0.05) as rec:
+        rec.add_channel("mru", MRU)
+        rec.add_channel("deck", DECK)
+        rec.add_channel("legs", LEGS)
+        t0 = time.perf_counter()
+        for i in range(n):
+            mru, deck, legs = _signals(i)
+            rec.record("mru", 10.0 + i * 1e-3, mru)
+            rec.record("deck", 10.0 + i * 1e-3, deck)
+            rec.record("legs", 10.0 + i * 1e-3, legs)
+            _pace(t0, i + 1)
+    st = rec.stats
+    assert st["records"] == 3 * n and st["dropped"] == 0 and st["write_errors"] == 0
+    files = sorted((folder / "telemetry").glob("*.mcap"))
+    assert len(files) == st["segments"] >= 4
+    rows = {"mru": 0, "deck": 0, "legs": 0}
+    width = {"mru": 1 + len(MRU), "deck": 1 + len(DECK), "legs": 1 + len(LEGS)}
+    for k, path in enumerate(files):
+        with open(path, "rb") as fh:
+            reader = make_reader(fh, validate_crcs=True)
+            summary = reader.get_summary()
+            assert summary is not None and summary.statistics is not None, path.name
+            per_channel: dict[int, int] = {}
+            topic_of = {}
+            for _, ch, msg in reader.iter_messages():
+                per_channel[ch.id] = per_channel.get(ch.id, 0) + 1
+                topic_of[ch.id] = ch.topic
+                if ch.topic in rows:
+                    rows[ch.topic] += len(msg.data) // (8 * width[ch.topic])
+        stats = summary.statistics
+        assert stats.message_count == sum(per_channel.values()), path.name
+        assert {c: m for c, m in stats.channel_message_counts.items() if m} == per_channel, path.name
+        size = path.stat().st_size
+        if k < len(files) - 1:
+            assert size >= limit, (path.name, size)
+        assert size < limit + 12000, (path.name, size)  # one 50 ms chunk of 3 channels + the summary
+    assert rows == {"mru": n, "deck": n, "legs": n}
+    assert sum(rows.values()) == st["records"]
+    r = open_recording(folder)
+    assert r.recovered == [] and all(r.rows(c) == n for c in rows)
+    with pytest.raises(ParameterError, match="file_bytes"):
+        Recorder(tmp_path / "bad", file_bytes=100)
+
+
 def test_bad_calls_and_sessions_in_one_folder(tmp_path):
     folder = tmp_path / "rec"
     with Recorder(folder) as rec:
@@ -502,13 +557,23 @@ while True:
 
 
 def test_kill9_twenty_trials_every_file_recovers_no_event_lost(tmp_path):
+    _kill9_trials(tmp_path, 20, 437)
+
+
+@pytest.mark.long
+def test_kill9_hundred_trials_every_file_recovers_no_event_lost(tmp_path):
+    """C1's count: 100 SIGKILLs at random times (``make test-long``; ``make test`` runs 20)."""
+    _kill9_trials(tmp_path, 100, 2026)
+
+
+def _kill9_trials(tmp_path, n_trials, seed):
     folder = tmp_path / "rec"
-    rng = random.Random(437)
+    rng = random.Random(seed)
     acked_all: list[int] = []
     losses = []
-    for trial in range(20):
+    for trial in range(n_trials):
         base = 1000.0 * (trial + 1)
-        early = trial in (3, 11, 17)  # killed during start-up (imports, info.json, event log, first file)
+        early = trial % 7 == 3  # killed during start-up (imports, info.json, event log, first file)
         # odd trials roll segment files every 0.3 s (kills land in file changes too); even trials keep one
         # file, so only the chunks written every flush_s can bound the loss
         file_s = 0.3 if trial % 2 else 60.0
@@ -829,6 +894,136 @@ def test_export_is_atomic_when_it_fails_midway(small_recording, tmp_path, monkey
     monkeypatch.setattr(recorder_mod, "write_bytes", real)
     with pytest.raises(ParameterError, match="earlier export"):
         export_recording(small_recording, tmp_path / "junk", "csv")
+
+
+_EXPORT_CHILD = r"""
+import sys, time
+from helideck.io import recorder
+from helideck.io.recorder import export_recording
+import pandas, pyarrow.parquet  # imported before the signal, so the kill lands in the export itself
+_write = recorder.write_bytes
+def slow(path, data, **kw):  # 30 ms per file: the export's phases (files, renames) spread in time
+    time.sleep(0.03)
+    return _write(path, data, **kw)
+recorder.write_bytes = slow
+sys.stdout.write("R\n"); sys.stdout.flush()
+export_recording(sys.argv[1], sys.argv[2], sys.argv[3])
+sys.stdout.write("D\n"); sys.stdout.flush()
+time.sleep(30)
+"""
+
+
+def _check_export(out, fmt):
+    """An export folder is whole: the manifest, and every table it lists opens with the right rows."""
+    import pandas as pd
+    import pyarrow.parquet as pq
+
+    man = json.loads((out / "manifest.json").read_text())
+    assert sorted(p.name for p in out.iterdir()) == sorted([*man["files"], "manifest.json"])
+    for fn, meta in man["files"].items():
+        n = pq.read_metadata(out / fn).num_rows if fmt == "parquet" else len(pd.read_csv(out / fn))
+        assert n == meta["rows"], fn
+    return man
+
+
+def test_kill9_during_export_never_leaves_a_broken_file_at_the_final_path(tmp_path):
+    """C6: 12 exports SIGKILLed at times spread over the export (0.1 to 3 times its duration, measured
+    in a child like them; each file's write is slowed by 30 ms so that the phases spread), alternately to a new path and over an earlier export. After each kill the
+    final path holds either nothing (a new path), the earlier export, or the new one, always whole:
+    the manifest and every table opening with pyarrow (or pandas, CSV) with the manifest's rows. The
+    next export removes what the killed one left (its staging folder) or, if it was killed between
+    its two renames, puts the earlier export back; in the end nothing but the exports is left."""
+    folder = tmp_path / "rec"
+    n = 12000
+    with Recorder(folder, queue_max=10**6) as rec:
+        for c in ("a", "b", "c", "d"):
+            rec.add_channel(c, LEGS)
+        row = [float(j) for j in range(len(LEGS))]
+        for i in range(n):
+            for c in ("a", "b", "c", "d"):
+                rec.record(c, i * 1e-3, row)
+    # the export's duration in a child like the killed ones, from its signal to its end
+    proc = subprocess.Popen([sys.executable, "-c", _EXPORT_CHILD, str(folder), str(tmp_path / "timing"), "parquet"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        assert proc.stdout.readline() == b"R\n", proc.stderr.read().decode()
+        t0 = time.perf_counter()
+        assert proc.stdout.readline() == b"D\n", proc.stderr.read().decode()
+        dt = time.perf_counter() - t0
+    finally:
+        proc.kill()
+        proc.wait()
+    shutil.rmtree(tmp_path / "timing")
+    # kill times as fractions of the export's duration, spread from the first file to after the end
+    fractions = [0.1, 0.3, 0.5, 0.7, 0.85, 0.95, 1.0, 1.05, 0.2, 0.6, 2.0, 3.0]
+    random.Random(66).shuffle(fractions)
+    outcomes = {"none": 0, "old": 0, "new": 0}
+    for trial in range(12):
+        fmt = ("parquet", "csv")[trial % 3 == 2]
+        out = tmp_path / f"exp{trial // 2}_{fmt}"  # odd trials: over an earlier export
+        if trial % 2 and not out.exists():
+            export_recording(folder, out, fmt)
+        before = json.loads((out / "manifest.json").read_text())["created_utc"] if out.exists() else None
+        proc = subprocess.Popen([sys.executable, "-c", _EXPORT_CHILD, str(folder), str(out), fmt],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        watchdog = threading.Timer(60.0, proc.kill)
+        watchdog.start()
+        try:
+            assert proc.stdout.readline() == b"R\n", proc.stderr.read().decode()
+            time.sleep(fractions[trial] * dt)
+            proc.send_signal(signal.SIGKILL)
+            proc.wait()
+        finally:
+            watchdog.cancel()
+        if not out.exists():
+            outcomes["none"] += 1
+            if trial % 2:  # killed between the two renames: the next export puts the earlier one back
+                export_recording(folder, tmp_path / "other", "csv")
+                shutil.rmtree(tmp_path / "other")
+                assert json.loads((out / "manifest.json").read_text())["created_utc"] == before
+                outcomes["old"] += 1
+            continue
+        man = _check_export(out, fmt)
+        outcomes["old" if man["created_utc"] == before else "new"] += 1
+    export_recording(folder, tmp_path / "last", "parquet")  # cleans what the killed exports left
+    left = sorted(p.name for p in tmp_path.iterdir() if p.name.startswith("."))
+    assert left == [], left
+    assert outcomes["new"] >= 1 and outcomes["none"] + outcomes["old"] >= 1, outcomes  # kills on both sides
+    print(f"\nexport takes {dt:.2f} s; after 12 kills: {outcomes}")
+
+
+def test_a_live_recording_exports_only_its_closed_files(tmp_path):
+    """C6, "export only from closed files": while a Recorder writes (a new file every 0.3 s), an export
+    leaves out the file it has open (listed in the manifest's ``open_segments``, none ``recovered``);
+    what it holds is a prefix of what the closed recording holds. A second Recorder on the live folder
+    is refused; after close the lock is gone and an export holds everything."""
+    folder = tmp_path / "rec"
+    rec = Recorder(folder, file_s=0.3, flush_s=0.05)
+    try:
+        rec.add_channel("deck", DECK)
+        t0 = time.perf_counter()
+        for i in range(1000):
+            rec.record("deck", i * 1e-3, _signals(i)[1])
+            _pace(t0, i + 1)
+        assert recorder_mod.writer_alive(folder)
+        with pytest.raises(ParameterError, match="no other recorder"):
+            Recorder(folder)
+        export_recording(folder, tmp_path / "live", "parquet")
+        for i in range(1000, 1200):
+            rec.record("deck", i * 1e-3, _signals(i)[1])
+    finally:
+        rec.close()
+    assert not recorder_mod.writer_alive(folder)
+    import pyarrow.parquet as pq
+
+    man = _check_export(tmp_path / "live", "parquet")
+    assert len(man["open_segments"]) == 1 and man["recovered"] == [], man
+    live = pq.read_table(tmp_path / "live" / "deck.parquet").to_pandas()
+    full = open_recording(folder)
+    assert 0 < len(live) < 1000 and full.rows("deck") == 1200
+    assert np.array_equal(live["t"].to_numpy(), full.channels["deck"]["t"][: len(live)])
+    man = _check_export(Path(export_recording(folder, tmp_path / "after", "parquet")[-1]).parent, "parquet")
+    assert man["open_segments"] == [] and man["files"]["deck.parquet"]["rows"] == 1200
 
 
 # ------------------------------------------------------------------------------------------------

@@ -69,6 +69,69 @@ def test_a_lockstep_run_is_deterministic(tmp_path):
     assert np.array_equal(out[0][1], out[1][1])
 
 
+def test_a_wall_clock_step_changes_nothing_and_never_blocks_a_stop(tmp_path, monkeypatch):
+    """A13 in lockstep, against the same run without the step. The runtime host's wall clock
+    (``time.time``) steps +1 h 2 s into the run and back (-1 h) at 4 s. In both runs a console on the
+    same host (its clock steps too) sends HOLD at 2.5 s and START at 3 s, and a client on another host
+    (its clock does not step) sends STATUS at 3.2 s and STOP at 3.5 s. Asserted: every telemetry
+    channel is bit-identical between the two runs, and so are the events (codes and loop times) but
+    for one CLOCK_SKEW and one CONTROL_REJECTED (the STATUS) in the stepped run; the same-host commands are obeyed in both; the other host's STOP is obeyed in
+    both, with its +/-3600 s offset logged and answered in the stepped run (a clock step never blocks a
+    stop), while its STATUS is refused there (out of the replay window), answered in the other."""
+    import time as _time
+
+    real = _time.time
+    runs = []
+    for stepped in (False, True):
+        d = tmp_path / f"r{int(stepped)}"
+        d.mkdir()
+        rig = LockstepRig(d, duration_s=6.0, cfg=config(d, runtime={"control_port": free_port(), "deadman_s": 0.0}))
+        t_run = lambda r=rig: r.clock.now() - r.rt._t0 if hasattr(r.rt, "_t0") else 0.0  # noqa: E731
+        jump = (lambda r=rig: 3600.0 if stepped and 2.0 <= t_run(r) < 4.0 else 0.0)
+        monkeypatch.setattr(_time, "time", lambda jump=jump: real() + jump())
+        other = ClientSession(rig.key, "ops-host-b", "operator")
+        ctr = iter(range(1, 100))
+
+        def from_other(r, cmd):  # signed on the other host: its own, unstepped, wall clock
+            if not hasattr(r, "_sock"):
+                r.send("STATUS", role="viewer")
+            body = {"cmd": cmd, "who": other.who, "role": other.role, "sid": other.sid, "ctr": next(ctr), "t": real()}
+            r._sock.sendto(sign(r.key, body), ("127.0.0.1", r.cfg.runtime.control_port))
+
+        rig.at(1.0, lambda r: r.send("STATUS", role="viewer"))
+        rig.at(2.5, lambda r: r.send("HOLD"))
+        rig.at(3.0, lambda r: r.send("START"))
+        rig.at(3.2, lambda r: from_other(r, "STATUS"))
+        rig.at(3.5, lambda r: from_other(r, "STOP"))
+        rig.run()
+        monkeypatch.setattr(_time, "time", real)
+        rec = rig.recording()
+        ans = rig.answers()
+        runs.append((rec, ans, rig))
+    (a, ans_a, rig_a), (b, ans_b, rig_b) = runs
+    assert set(a.channels) == set(b.channels)
+    for name in a.channels:
+        for f, col in a.channels[name].items():
+            assert np.array_equal(col, b.channels[name][f], equal_nan=True), (name, f)
+    ev = lambda rec, rig: [(e["code"], round(e["t_mono"] - rig.rt._t0, 9)) for e in rec.events  # noqa: E731
+                           if e["code"] not in ("RUNTIME_END", "CLOCK_SKEW", "CONTROL_REJECTED")]
+    assert ev(a, rig_a) == ev(b, rig_b)
+    rej = [e for e in b.events if e["code"] == "CONTROL_REJECTED"]
+    assert len(rej) == 1 and "within 30 s of the runtime's clock" in rej[0]["text"], rej
+    assert [e for e in a.events if e["code"] == "CONTROL_REJECTED"] == []
+    cmd_a = [(e["command"], e["who"]) for e in a.events if e["code"] == "COMMAND"]
+    assert [x for x in cmd_a if x[1] != "auto-start"] == [("HOLD", "test-operator"), ("START", "test-operator"),
+                                                         ("STOP", "ops-host-b")], cmd_a
+    assert [(e["command"], e["who"]) for e in b.events if e["code"] == "COMMAND"] == cmd_a
+    assert [e for e in a.events if e["code"] == "CLOCK_SKEW"] == []
+    skew = [e for e in b.events if e["code"] == "CLOCK_SKEW"]
+    assert len(skew) == 1 and abs(abs(skew[0]["clock_skew_s"]) - 3600.0) < 5.0, skew
+    assert rig_a.summary["state"] == rig_b.summary["state"] and "STOP" in rig_a.summary["latched"], rig_a.summary
+    assert [x for x in ans_a if "clock_skew_s" in x] == []
+    assert [x["ok"] for x in ans_b if "clock_skew_s" in x] == [True], ans_b  # the STOP, obeyed
+    assert len(ans_a) == len(ans_b) + 1, (ans_a, ans_b)  # the other host's STATUS: unanswered when stepped
+
+
 # ------------------------------------------------------------------------------------------ MRU faults
 @pytest.mark.parametrize("fault", ["silent", "frozen", "invalid", "out_of_range"])
 @pytest.mark.parametrize("recovery", ["rearm", "auto"])
@@ -173,6 +236,94 @@ def test_encoder_jump_trips_the_tracking_limit(tmp_path):
     c = codes(rig.recording())
     assert "LIMIT_TRACKING" in c or "LIMIT_STROKE" in c, c
     assert rig.summary["state"] == "FAULT"
+
+
+def _spy_supervisor(rig) -> list:
+    """Every supervisor step of the run: (t, max |tracking error| of its input [m], state, event codes)."""
+    steps = []
+    real = rig.rt.sup.step
+
+    def step(x, cmds):
+        out = real(x, cmds)
+        steps.append((x.t, float(np.max(np.abs(x.tracking))), out[0].value, [e.code for e in out[2]]))
+        return out
+
+    rig.rt.sup.step = step
+    return steps
+
+
+def test_an_encoder_drift_trips_the_tracking_limit_on_the_tick_it_crosses(tmp_path):
+    """A8, timed: from 3.5 s the encoder of axis 3 drifts at 0.1 m/s while compensating. The supervisor
+    step whose input first has a tracking error above the 0.05 m limit is the one that trips
+    (LIMIT_TRACKING, and not the stroke limit), every earlier step was within the limit and gave one
+    pre-warning, then the coordinated stop and FAULT (the reaction of A7). The loop samples every
+    period T, so the trip lies within one cycle of the crossing."""
+    rig = LockstepRig(tmp_path, duration_s=6.0)
+    steps = _spy_supervisor(rig)
+    lim = rig.cfg.supervisor.tracking_max_m
+    started = {}
+
+    def drift(r):
+        if r.clock.now() - r.rt._t0 >= 3.5:
+            started.setdefault("t", r.clock.now())
+            r.sd.inject_encoder_jump(2, 0.1 * r.rt.T)
+
+    rig.each_tick.append(drift)
+    rig.run()
+    rec = rig.recording()
+    c = codes(rec)
+    assert "LIMIT_TRACKING" in c and "LIMIT_STROKE" not in c, c
+    k = next(i for i, s in enumerate(steps) if s[1] > lim)
+    assert "LIMIT_TRACKING" in steps[k][3] and steps[k][2] == "QUICK_STOP", steps[k]
+    assert all(s[1] <= lim and "LIMIT_TRACKING" not in s[3] for s in steps[:k])
+    assert [cd for s in steps[:k] for cd in s[3] if cd == "WARN_TRACKING"] == ["WARN_TRACKING"]
+    assert _t_of(rec, "LIMIT_TRACKING")[0] == steps[k][0]
+    assert 0.0 < steps[k][0] - started["t"] < 1.0  # the drift (0.1 m/s) did it, not something before
+    assert rig.summary["state"] == "FAULT" and rig.summary["latched"] == ["LIMIT_TRACKING"]
+    assert not rig.sd.enabled.any() and np.max(np.abs(rig.sd.vel)) < 1e-6
+
+
+def test_a_stuck_actuator_stops_all_axes_and_the_deck_stays_in_its_envelope(tmp_path):
+    """A7, the stuck actuator: 1.5 s into compensation, while leg 2 moves, its actuator seizes (the drive
+    stays enabled and reports no fault). The growing following error trips LIMIT_TRACKING within 1 s,
+    and all three axes stop, coordinated, latched in FAULT. During the stop, from the trip until every
+    leg is at rest (the deck's pose from the exact forward kinematics of the legs' true lengths each
+    tick): roll and pitch stay within the design's limits (15 deg), the legs within their stroke, no
+    leg speeds up (each |v| at most its value at the trip, + a_max T), each leg travels at most its
+    braking distance v^2 / (2 a) + 2 v T, and the deck's angular rate stays below the largest it had
+    while compensating."""
+    rig = LockstepRig(tmp_path, duration_s=6.0)
+    t = {}
+    hist = []
+    rig.at(rig.in_state("COMPENSATING"), lambda r: t.setdefault("comp", r.clock.now()))
+    rig.at(lambda r: "comp" in t and r.clock.now() > t["comp"] + 1.5 and abs(r.sd.vel[1]) > 0.05,
+           lambda r: (r.sd.inject_stuck(1), t.setdefault("stuck", r.clock.now())))
+    rig.each_tick.append(lambda r: hist.append((r.clock.now(), *r.sd.pos, *r.sd.vel)))
+    rig.run()
+    rec = rig.recording()
+    assert rig.summary["state"] == "FAULT" and rig.summary["latched"] == ["LIMIT_TRACKING"], rig.summary
+    t_trip = _t_of(rec, "LIMIT_TRACKING")[0]
+    assert 0.0 < t_trip - t["stuck"] < 1.0
+    assert not rig.sd.enabled.any() and np.max(np.abs(rig.sd.vel)) < 1e-6
+    h = np.array(hist)
+    tt, L, V = h[:, 0], h[:, 1:4], h[:, 4:7]
+    i0 = int(np.searchsorted(tt, t_trip))
+    rest = i0 + int(np.argmax(np.all(np.abs(V[i0:]) < 1e-9, axis=1)))
+    assert rest > i0
+    lim = rig.rt.design.limits
+    pose = np.array([rig.rt.kin.fk(x, check_limits=False).pose for x in L[: rest + 1]])
+    during = pose[i0:]
+    assert np.all(np.abs(during[:, 3]) <= lim.roll_max_rad) and np.all(np.abs(during[:, 4]) <= lim.pitch_max_rad)
+    assert np.all(L[i0:rest + 1] >= lim.leg_min_m) and np.all(L[i0:rest + 1] <= lim.leg_max_m)
+    a, T = rig.sd.a_max, rig.rt.T
+    v_trip = np.abs(V[i0])
+    assert np.all(np.abs(V[i0:rest + 1]) <= v_trip + a * T + 1e-12)
+    travel = np.abs(L[rest] - L[i0])
+    assert np.all(travel <= v_trip ** 2 / (2 * a) + 2 * v_trip * T + 1e-9), (travel, v_trip)
+    rate = np.abs(np.diff(pose[:, 3:5], axis=0) / np.diff(tt[: rest + 1])[:, None])
+    comp = int(np.searchsorted(tt, t["comp"]))
+    assert np.all(rate[i0:].max(axis=0) <= rate[comp:i0].max(axis=0)), (rate[i0:].max(0), rate[comp:i0].max(0))
+    assert v_trip[1] == 0.0 and v_trip[[0, 2]].min() > 0.01  # the stuck leg, and two that had to stop
 
 
 @pytest.mark.parametrize("gap", ["below", "at"])
@@ -889,6 +1040,88 @@ def test_sample_loss_is_an_alarm_then_a_loss(tmp_path, drop, degraded, lost):
         assert deck[0] < 0.35 * ship[0], (deck, ship)
     else:
         assert s["state"] == "HOLD"
+
+
+def test_at_the_defaults_degraded_loss_holds_only_for_real_outages(tmp_path):
+    """A5 at the default ``stale_s`` (0.1 s, 5 samples at 50 Hz): 30 % of the datagrams lost at random for
+    12 s (``mru_recovery = "auto"`` so that every outage shows; two outages here). The loss rate gives MRU_DEGRADED and
+    never MRU_LOSSY: compensation goes on. The deck is held only for outages, A1's reaction to a
+    stream that stopped: every MRU_LOST comes stale_s (+ up to 2 T) after the last datagram before a
+    gap longer than stale_s in what was sent, every such gap longer than stale_s + T while
+    compensating gives one, and a gap of stale_s or less (4 lost in a row) never does."""
+    cfg = config(tmp_path, supervisor={"mru_recovery": "auto"})
+    rig = LockstepRig(tmp_path, plan=FaultPlan(drop=0.3, seed=11), duration_s=12.0, cfg=cfg)
+    rig.run()
+    rec = rig.recording()
+    c = codes(rec)
+    assert "MRU_DEGRADED" in c and "MRU_LOSSY" not in c, c
+    t0, T, stale = rig.rt._t0, rig.rt.T, rig.cfg.mru.stale_s
+    ts = np.array([x[0] for x in rig.schedule])
+    send = rig.t_mru0 + ts - ts[0] - t0  # when each datagram arrives, from the loop's start
+    gap = np.diff(send)
+    lost = [e["t_mono"] - t0 for e in rec.events if e["code"] == "MRU_LOST"]
+    assert len(lost) >= 2, "30 % random loss gave no outage longer than stale_s: the test tests nothing"
+    for t_l in lost:  # each hold follows an outage
+        i = int(np.searchsorted(send, t_l)) - 1  # the last datagram before the hold
+        assert gap[i] > stale - 1e-9 and stale - 1e-9 <= t_l - send[i] <= stale + 2 * T + 1e-9, (t_l, send[i], gap[i])
+    lp = rec.channels["loop"]
+    from helideck.control.supervisor import State
+    from helideck.io.runtime import STATE_CODES
+
+    comp_t = lp["t"][lp["state"] == STATE_CODES[State.COMPENSATING]] - t0
+    for i in np.flatnonzero(gap > stale + T):  # each outage while compensating gives a hold
+        if np.any(np.abs(comp_t - (send[i] + stale)) < 0.5 * T):
+            assert any(0 <= t_l - send[i] <= stale + 2 * T + 1e-9 for t_l in lost), (send[i], gap[i], lost)
+    assert len(lost) <= int(np.sum(gap > stale - 1e-9))
+    assert rig.summary["state"] == "COMPENSATING"
+
+
+def test_a_burst_of_heavy_loss_is_lost_ramps_to_neutral_rearms_and_the_alarm_clears(tmp_path):
+    """A5 above max_loss, the whole reaction: 60 % of the datagrams lost at random from 3 s to 6 s of
+    the stream (none elsewhere; stale_s 0.3 s as in the loss tests). Asserted, in order: MRU_DEGRADED,
+    then MRU_LOSSY with MRU_LOST (the loss over the window passes 50 %) and HOLD; the legs brake, then
+    ramp to neutral within the speed limit and with no command step above a_max T^2; once the loss has
+    ended, MRU_BACK and, later, MRU_NOMINAL (the alarm's return); the deck stays held (re-arm, the
+    default) until the operator's START at 12 s, then compensates to the end."""
+    from helideck.control.supervisor import State
+    from helideck.io.mru_udp import ScheduledMru
+    from helideck.io.runtime import STATE_CODES
+
+    cfg = config(tmp_path, mru={"stale_s": 0.3}, runtime={"control_port": free_port(), "deadman_s": 0.0})
+    rig = LockstepRig(tmp_path, duration_s=16.0, cfg=cfg)
+    rng = np.random.default_rng(3)
+    t00 = rig.schedule[0][0]
+    sched = [x for x in rig.schedule if not (3.0 <= x[0] - t00 < 6.0 and rng.random() < 0.6)]
+    m = rig.cfg.mru
+    rig.rx = ScheduledMru(sched, "tss1", t0=rig.t_mru0, stale_s=m.stale_s, frozen_n=m.frozen_n)
+    rig.rt._mru = rig.rx
+    rig.at(12.0, lambda r: r.send("START"))
+    s = rig.run()
+    rec = rig.recording()
+    c = codes(rec)
+    order = ["MRU_DEGRADED", "MRU_LOSSY", "MRU_LOST", "MRU_BACK", "MRU_NOMINAL"]
+    assert all(k in c for k in order), c
+    assert [c.index(k) for k in order] == sorted(c.index(k) for k in order), c
+    t0 = rig.rt._t0
+    t = {k: _t_of(rec, k)[0] - t0 for k in order}
+    assert 3.0 < t["MRU_DEGRADED"] < t["MRU_LOST"] < 6.0 + m.loss_window_s
+    assert t["MRU_BACK"] > 6.0 and t["MRU_NOMINAL"] > 6.0
+    assert not any(k in c for k in ("QUICK_STOP", "STOPPED", "LIMIT_TRACKING", "DRIVE_FAULT"))
+    L = rec.channels["legs"]
+    P = np.column_stack([L["L1"], L["L2"], L["L3"]])
+    V = np.column_stack([L["v1"], L["v2"], L["v3"]])
+    C = np.column_stack([L["Lcmd1"], L["Lcmd2"], L["Lcmd3"]])
+    tl = L["t"] - t0
+    w = (tl >= t["MRU_LOST"] - rig.rt.T) & (tl < 12.0)
+    assert np.max(np.abs(V[w])) <= 1.05 * rig.rt.v_max
+    assert np.max(np.abs(np.diff(C[w], 2, axis=0))) <= rig.rt.a_max * rig.rt.T ** 2 * (1 + 1e-9)
+    j = int(np.searchsorted(tl, 11.9))
+    assert np.max(np.abs(P[j] - rig.rt.home)) < 1e-3 and np.max(np.abs(V[j])) < 1e-3  # at neutral, at rest
+    lp = rec.channels["loop"]
+    lt = lp["t"] - t0
+    comp = lp["state"] == STATE_CODES[State.COMPENSATING]
+    assert not comp[(lt > t["MRU_LOST"] + 0.01) & (lt < 12.0)].any()  # held: no auto-resume
+    assert comp[lt > 12.05].all() and s["state"] == "COMPENSATING" and c.count("START") == 2
 
 
 def test_a_drive_fault_resets_only_on_a_rising_edge(tmp_path):

@@ -17,9 +17,10 @@ How the runtime limits the stroke (``control/compensation.py``, ``io/runtime.py`
   through a tanh knee (``knee_m``), and the tilt is scaled down if the attitude alone does not fit.
   Between nodes the reference is the last node extrapolated along its rates. It flags ``FLAG_WARN``
   within ``warn_margin_m`` of the soft band, but that flag raises no event;
-* in TRACK the runtime clamps every set-point step to the actuators' no-load speed times the period
-  (``docs/runtime.md``, Control). It promises no acceleration limit in TRACK: ``a_max`` binds
-  HOMING, HOLD_POSITION and RAMP_NEUTRAL only;
+* in TRACK the runtime's set-points follow the reference through ``track_step``
+  (``control/supervisor.py``; ``docs/runtime.md``, Control): within the actuators' no-load speed and
+  ``a_max`` in every mode (since issue 15: before, TRACK clamped the speed only), and braking so as never
+  to pass the soft band;
 * the supervisor checks the stroke on the *measured* legs. WARN_STROKE comes at ``warn_fraction`` (90 %) of
   the half-stroke from mid-stroke (3.075 and 5.325 m, 25 mm inside the soft limits), once per crossing,
   re-armed below 95 % of that. LIMIT_STROKE (a latched quick stop) comes at the hard stroke. The soft
@@ -28,22 +29,23 @@ How the runtime limits the stroke (``control/compensation.py``, ``io/runtime.py`
 What is asserted (one 16 s run shared by the tests; the numbers measured in it):
 
 1. the commanded legs never leave the soft band (no overshoot) and reach both of its edges to within
-   1 mm (3.0500008-5.3499578 m; two saturation episodes, 9.50-9.99 s and 13.18-14.40 s). The measured
-   legs stay within the hard stroke (3.050001-5.349957 m against 2.95-5.45 m). In another rough sea
+   1 mm (3.0500008-5.3499522 m; two saturation episodes, 9.49-9.99 s and 13.17-14.39 s). The measured
+   legs stay within the hard stroke (3.050001-5.349952 m against 2.95-5.45 m). In another rough sea
    the compensator's reference, extrapolated between MRU samples, went 7.3 mm beyond the soft limit
    before it was clamped to the band: ``test_reference_stays_inside_the_soft_band_between_nodes``;
 2. every set-point step is within the no-load speed: ``|dLcmd/dt| <= v_max`` = 1 m/s, reached on the
-   approach to the limits as everywhere. The second difference is *not* bounded in TRACK, so it is not
-   asserted. On the approaches (the 0.5 s before each arrival) it reached 1.1e-3 and 1.7e-3 m, 9 and
-   14 times a_max T^2 = 1.25e-4 m: ``test_gap_approach_to_the_soft_limit_is_not_acceleration_limited``
-   (a strict xfail);
+   approach to the limits as everywhere, and its second difference within a_max T^2 = 1.25e-4 m
+   (reached, 1.0000 a_max T^2, on both approaches):
+   ``test_approach_to_the_soft_limit_is_acceleration_limited``. Before issue 15's ``track_step`` it
+   reached 1.1e-3 and 1.7e-3 m on the approaches, 9 and 14 times a_max T^2 (then a strict xfail);
 3. WARN_STROKE is raised exactly as the supervisor documents it: replayed from the recorded measured
-   legs, it comes on the same ticks (9.225 and 12.910 s). One is raised in the current crossing strictly
-   before every tick at which a commanded leg is within 1 mm of a soft limit, 0.27 s and 0.265 s ahead
+   legs, it comes on the same ticks (3.375, 9.215 and 12.910 s). One is raised in the current crossing strictly
+   before every tick at which a commanded leg is within 1 mm of a soft limit, 0.275 s and 0.265 s ahead
    of the two episodes;
 4. no LIMIT_* trip, no stop, no latch: saturation is the designed behaviour;
 5. the run ends compensating, and the deck is still levelled. Its roll and pitch residuals are under
-   10 % of the ship's (0.085 and 0.052 deg std against 7.6 and 2.09 deg, 6-16 s).
+   10 % of the ship's (0.102 and 0.077 deg std against 7.6 and 2.09 deg, 6-16 s; 0.085 and 0.052 deg
+   before the acceleration limit in TRACK).
 
 Auto-park: not implemented (no auto-park, park or T_warn anywhere in ``src/``), so that clause is n/a.
 """
@@ -239,14 +241,11 @@ def test_set_points_are_speed_limited_on_the_approach_to_the_limits(run):
         assert k.any() and np.abs(v[k]).max() <= run.v_max * (1 + 1e-9)
 
 
-@pytest.mark.xfail(strict=True, reason="design gap (A15): in TRACK the runtime clamps only the set-point's speed; "
-                   "the online reference is extrapolated from node to node and jumps at each node, so the approach to "
-                   "a soft limit is speed-limited but not acceleration-limited (second difference up to 14 a_max T^2 "
-                   "here)")
-def test_gap_approach_to_the_soft_limit_is_not_acceleration_limited(run):
+def test_approach_to_the_soft_limit_is_acceleration_limited(run):
     """On the approach to a soft limit (the 0.5 s before each arrival within 1 mm of it) the command's
-    second difference stays within a_max T^2: the bound the runtime keeps in its ramps and holds, and
-    does not promise in TRACK."""
+    second difference stays within a_max T^2, as in every mode (``track_step``). Before issue 15 TRACK
+    clamped the speed only, and the reference, extrapolated from node to node, jumped at each node: 9
+    and 14 a_max T^2 here."""
     a2 = np.abs(np.diff(run.C, 2, axis=0))  # a2[i]: centred on tick i + 1
     near = (_dist_to_soft(run) <= NEAR_M).any(axis=1)
     worst = 0.0

@@ -12,7 +12,8 @@ import dataclasses
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from helideck.control.supervisor import Command, Inputs, Mode, State, Supervisor, SupervisorConfig, ramp_step
+from helideck.control.supervisor import (Command, Inputs, Mode, State, Supervisor, SupervisorConfig, ramp_step,
+                                         track_step)
 from helideck.errors import ParameterError
 
 CFG = SupervisorConfig(leg_min_m=0.4631, leg_max_m=0.7631, speed_max_m_s=0.05, force_max_N=2500.0,
@@ -205,6 +206,76 @@ def test_ramp_step_limits_and_lands():
         # no command step above a_max dt^2 (REFERENCES.md A1): the landing too, and standing still after it
         P = np.vstack(traj + [traj[-1]])
         assert np.max(np.abs(np.diff(P, 2, axis=0))) <= am * dt * dt * (1 + 1e-9) + 1e-15
+
+
+def test_track_step_follows_a_feasible_target_exactly():
+    """A target moving within v_max and a_max (a sine of 0.05 m at 0.2 Hz, 200 Hz) is followed exactly:
+    the command is the target at every tick once it started on it."""
+    dt, vm, am = 0.005, 1.0, 5.0
+    t = np.arange(2000) * dt
+    tgt = 0.05 * np.sin(2 * np.pi * 0.2 * t)[:, None] * np.array([1.0, -0.5, 0.25])
+    vel = 0.05 * 2 * np.pi * 0.2 * np.cos(2 * np.pi * 0.2 * t)[:, None] * np.array([1.0, -0.5, 0.25])
+    p, v = tgt[0].copy(), vel[0].copy()
+    out = [p]
+    for k in range(1, len(t)):
+        p, v = track_step(p, v, tgt[k], vel[k], vm, am, dt)
+        out.append(p)
+    assert np.max(np.abs(np.array(out) - tgt)) < 1e-12
+
+
+def test_track_step_keeps_speed_and_acceleration_for_any_target_and_never_leaves_the_band():
+    """Random targets (steps, jumps at random ticks, noise, beyond the band), 60 runs of 600 ticks:
+    every step keeps |v| <= v_max and |dv| <= a_max dt (the second difference of the command within
+    a_max dt^2), and, started inside the band, the command never leaves it. A step target is reached
+    and held: within the time-optimal time (|e| / v_max + v_max / a_max + 2 |v0| / a_max) + 10 dt of
+    it; beyond it at most what the entry speed v0 forces, v0^2 / (2 a_max), plus one step of travel."""
+    rng = np.random.default_rng(15)
+    dt, vm, am = 0.005, 1.0, 5.0
+    band = (-0.4, 0.4)
+    for run in range(60):
+        n = 600
+        kind = run % 3
+        if kind == 0:  # a jumping, noisy target that also goes beyond the band
+            tgt = np.cumsum(rng.normal(0, 0.01, (n, 3)), axis=0) + rng.normal(0, 0.02, (n, 3))
+            tgt[rng.integers(0, n, 5)] += rng.uniform(-0.6, 0.6, (5, 3))
+        elif kind == 1:  # steps
+            tgt = np.repeat(rng.uniform(-0.6, 0.6, (4, 3)), n // 4, axis=0)
+        else:  # a fast sine beyond the band (more than v_max at its peak)
+            tt = np.arange(n) * dt
+            tgt = 0.7 * np.sin(2 * np.pi * rng.uniform(0.3, 1.0) * tt)[:, None] * rng.uniform(0.5, 1.0, 3)
+        # the target's velocity as a caller gives it: smooth (a moving average of its differences) and,
+        # on the noisy targets, wrong by up to 0.5 m/s
+        vt = np.vstack([np.zeros((1, 3)), np.diff(tgt, axis=0) / dt])
+        vt = np.apply_along_axis(lambda c: np.convolve(c, np.ones(8) / 8, mode="same"), 0, vt)
+        if kind == 0:
+            vt += rng.uniform(-0.5, 0.5, vt.shape)
+        elif kind == 1:
+            vt[:] = 0.0  # a piecewise-constant target: its velocity is 0 (the steps are its jumps)
+        p, v = rng.uniform(-0.3, 0.3, 3), rng.uniform(-0.2, 0.2, 3)
+        P, Vs = [p], [v]
+        for k in range(1, n):
+            p2, v2 = track_step(p, v, tgt[k], vt[k], vm, am, dt, band=band)
+            assert np.all(np.abs(v2) <= vm * (1 + 1e-12)), (run, k)
+            assert np.all(np.abs(v2 - v) <= am * dt * (1 + 1e-9)), (run, k)
+            assert np.all(p2 >= band[0] - 1e-12) and np.all(p2 <= band[1] + 1e-12), (run, k, p2)
+            assert np.allclose(p2, p + v2 * dt, rtol=0, atol=1e-15)
+            p, v = p2, v2
+            P.append(p)
+            Vs.append(v)
+        if kind == 1:
+            P, Vs = np.array(P), np.array(Vs)
+            for j in range(4):
+                seg = slice(j * (n // 4), (j + 1) * (n // 4))
+                goal = np.clip(tgt[seg][0], *band)
+                start = P[seg][0]
+                v0 = np.max(np.abs(Vs[seg][0]))
+                tmin = np.max(np.abs(goal - start)) / vm + vm / am + 2 * v0 / am
+                reach = int(tmin / dt) + 10
+                if reach < n // 4:
+                    assert np.max(np.abs(P[seg][reach:] - goal)) < 1e-9, (run, j)
+                sgn = np.sign(goal - start)
+                over = np.max(np.maximum(0.0, (P[seg] - goal) * sgn))
+                assert over <= v0 ** 2 / (2 * am) + vm * dt + 1e-9, (run, j, over)
 
 
 @settings(max_examples=300, deadline=None, derandomize=True)

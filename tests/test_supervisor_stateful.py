@@ -50,10 +50,11 @@ only" is adapted to them.
     answer. From leaving the moving states the legs are at rest within 0.25 s (the drives' quick stop
     takes 33 ms) and stay so until the next moving state.
 (iii) Outside a stop (modes QUICK_STOP, DISABLED) the commanded set-points' speed is at most
-    ``v_max (1 + 1e-9)`` in every tick; where the runtime limits the acceleration (its ramps: HOMING,
-    HOLD_POSITION, which brakes, RAMP_NEUTRAL, entered from one another or from TRACK or SETPOINT) the
-    second difference is at most ``a_max T^2 (1 + 1e-9)``; ``v_max``, ``a_max``, ``T``: ``rt.v_max``,
-    ``rt.a_max``, ``rt.T``.
+    ``v_max (1 + 1e-9)`` in every tick, and their second difference at most ``a_max T^2 (1 + 1e-9)``
+    over every three ticks none of which is a stop: in every mode (TRACK and SETPOINT, which follow
+    their targets through :func:`helideck.control.supervisor.track_step`, and the ramps HOMING,
+    HOLD_POSITION, RAMP_NEUTRAL) and across every switch between them; ``v_max``, ``a_max``, ``T``:
+    ``rt.v_max``, ``rt.a_max``, ``rt.T``.
 (iv) A drive's fault is cleared, in the drives' model's own cycle, only on a rising edge of its
     fault-reset bit with the cause gone, and such an edge clears it (:class:`EdgeWatch`); the runtime
     raises the bit only in the tick of an operator's RESET while latched or with a drive fault reported
@@ -83,17 +84,16 @@ Fixed in issue 15 (their tests now pass and the invariants hold without exceptio
   drive's own watchdog across a quick stop left that drive enabled, following set-points, in FAULT. Now
   a word some drive did not acknowledge is sent again every tick until all do.
 
-Open (strict xfails; the invariants leave out exactly what each breaks, no more):
+* F2: in TRACK the command was clamped in speed only: its second difference exceeded ``a_max T^2`` many
+  times over in a plain compensating run (the compensator's reference jumps at each MRU sample). F3:
+  the same on entering TRACK while HOLD still brakes: the fade-in started from zero velocity. F6: a
+  SETPOINT's quintic was checked against the speed limit only. Now TRACK and SETPOINT follow their
+  targets through ``track_step`` (velocity and acceleration limited, carried over from the mode before).
+* F5: HOMING entered while the command moved (HOME from an operator HOLD still braking) reset the
+  command to the measured legs and its velocity to zero: a step of up to several ``v_max T`` and a
+  second difference of up to ~200 ``a_max T^2``. Now the homing ramp goes on from the command.
 
-* F2: in TRACK the command is clamped in speed only: its second difference exceeds ``a_max T^2`` many
-  times over in a plain compensating run, so (iii)'s acceleration bound is not asserted in TRACK. F3:
-  the same on entering TRACK (or SETPOINT) while HOLD still brakes: the fade-in starts from zero
-  velocity. F6: a SETPOINT's quintic is checked against the speed limit only, not against ``a_max``;
-  so not asserted on a SETPOINT either.
-* F5: HOMING entered while the command moves (HOME from an operator HOLD still braking, or from a
-  SETPOINT on its way) resets the command to the measured legs and its velocity to zero: a step of up to
-  several ``v_max T`` and a second difference of up to ~200 ``a_max T^2``; (iii) leaves out the tick that
-  enters HOMING and the next.
+No finding is open: (iii) is asserted in every mode and across every switch.
 
 ``HELIDECK_B9_EXAMPLES`` sets the runtime machine's number of examples (default 10: about 15-20 s on a
 loaded two-core machine), ``HELIDECK_B9_STEPS`` its steps per example (default 24), and
@@ -130,7 +130,6 @@ _STEPS = int(os.environ.get("HELIDECK_B9_STEPS", "24"))
 MOVING = {s.value for s in MOVING_STATES}
 LATCH_STATES = {"QUICK_STOP", "FAULT"}
 STOP_MODES = {"QUICK_STOP", "DISABLED"}
-RAMP_MODES = {"HOMING", "HOLD_POSITION", "RAMP_NEUTRAL"}  # the runtime's acceleration-limited commands
 OPERATOR = {"operator", "engineer"}  # the roles that may HOME, START, HOLD, RESET (control_msg.ROLE_OF_COMMAND)
 TOL = 1e-9
 REST_S = 0.25  # the legs at rest within this after a latch (drives' quick stop: v_max / a_max = 33 ms)
@@ -608,14 +607,11 @@ class RuntimeMachine(RuleBasedStateMachine):
             if k < 2:
                 continue
             m2, m1, m0 = ticks[k - 2].mode, ticks[k - 1].mode, tk.mode
-            # F5: entering HOMING resets the command to the measured legs (left out: the entry, the next)
-            homing_entry = (m0 == "HOMING" and m1 not in {"HOMING"} | STOP_MODES) or \
-                           (m1 == "HOMING" and m2 not in {"HOMING"} | STOP_MODES)
-            if m0 in STOP_MODES or m1 in STOP_MODES or homing_entry:
+            if m0 in STOP_MODES or m1 in STOP_MODES:
                 continue
             d1 = tk.sp - ticks[k - 1].sp
             assert np.max(np.abs(d1)) <= vT, (k, m1, m0, d1 / self.T, "commanded speed above v_max")
-            if m0 in RAMP_MODES and m1 in RAMP_MODES and m2 not in STOP_MODES:
+            if m2 not in STOP_MODES:  # every mode and every switch between them (F2, F3, F5, F6 fixed)
                 d2 = tk.sp - 2 * ticks[k - 1].sp + ticks[k - 2].sp
                 assert np.max(np.abs(d2)) <= aT2, (k, m2, m1, m0, d2 / self.T ** 2, "second difference above a_max T^2")
 
@@ -753,8 +749,7 @@ test_drive_model_stateful = DriveModelMachine.TestCase
 
 # ------------------------------------------------------------------------------------ the known bugs
 # Each is a deterministic lockstep run on the plain rig (``LockstepRig``: the drives' model at 1 ms) that
-# asserts what the criterion asks; strict: a fix makes it pass, and then the xfail must go (and so must
-# the matching exception in the invariants above).
+# asserts what the criterion asks; each failed before its fix (the "Got:" of its docstring).
 def _rig(tmp_path, *, duration_s, offset_m=0.0, **over):
     port = free_port()
     cfg = config(tmp_path, runtime={"commands": [], "control_port": port, "deadman_s": 0.0, **over},
@@ -811,7 +806,6 @@ def test_f1_a_reset_clears_a_drive_fault_whose_cause_is_gone(tmp_path):
     assert rig.summary["state"] == "OFF" and not rig.sd.fault.any()
 
 
-@pytest.mark.xfail(strict=True, reason="F2: in TRACK the command is speed-clamped only, not acceleration-limited")
 def test_f2_compensating_commands_stay_within_the_acceleration_limit(tmp_path):
     """(iii) in a plain compensating run (the calm scenario, no fault): the set-points' second difference
     within a_max T^2. Got: over 12 a_max T^2 in 3 s (a velocity step of 0.3 m/s in one tick; 64 a_max T^2,
@@ -825,7 +819,6 @@ def test_f2_compensating_commands_stay_within_the_acceleration_limit(tmp_path):
     assert _second_differences(rows, (track, track, track)) <= lim * (1 + TOL)
 
 
-@pytest.mark.xfail(strict=True, reason="F3: START during a hold's braking: the fade-in starts from zero velocity")
 def test_f3_start_while_a_hold_still_brakes_keeps_the_acceleration_limit(tmp_path):
     """An operator HOLD while the command moves at 0.3 v_max or more, START 15 ms later (the hold still
     braking): the second difference across the switch within a_max T^2. Got: about 10 a_max T^2."""
@@ -862,7 +855,6 @@ def test_f4_no_motion_command_before_every_drive_reports_enabled(tmp_path):
     assert seen and all(seen), seen[:5]
 
 
-@pytest.mark.xfail(strict=True, reason="F5: HOMING resets the command to the measured legs and zero velocity")
 def test_f5_home_while_a_hold_still_brakes_keeps_the_speed_and_acceleration_limits(tmp_path):
     """An operator HOLD while the command moves at 0.3 v_max or more, HOME 15 ms later (the hold still
     braking): the set-points stay within v_max T per tick and a_max T^2 in second difference across the
@@ -881,7 +873,6 @@ def test_f5_home_while_a_hold_still_brakes_keeps_the_speed_and_acceleration_limi
         (step / (v_max * T), d2 / (a_max * T * T))
 
 
-@pytest.mark.xfail(strict=True, reason="F6: a SETPOINT is checked against the speed limit only, not a_max")
 def test_f6_a_short_setpoint_keeps_the_acceleration_limit(tmp_path):
     """An engineer's SETPOINT of 30 mm heave in 0.2 s (accepted: within the speed check): its quintic's
     second difference within a_max T^2, or the set-point refused. Got: about 1.6 a_max T^2."""

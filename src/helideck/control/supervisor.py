@@ -57,7 +57,8 @@ import numpy as np
 
 from helideck.errors import ParameterError, check_positive
 
-__all__ = ["State", "Command", "Mode", "MOVING_STATES", "SupervisorConfig", "Inputs", "Event", "Supervisor", "ramp_step"]
+__all__ = ["State", "Command", "Mode", "MOVING_STATES", "SupervisorConfig", "Inputs", "Event", "Supervisor", "ramp_step",
+           "track_step"]
 
 
 class State(str, Enum):
@@ -428,3 +429,52 @@ def ramp_step(position: np.ndarray, velocity: np.ndarray, target: np.ndarray, v_
     p_new = np.where(land, np.asarray(target, float), p_new)
     v_new = np.where(land, v_land, v_new)  # on the target, the next step comes to rest (v_want = 0)
     return p_new, v_new
+
+
+def track_step(position: np.ndarray, velocity: np.ndarray, target: np.ndarray, target_velocity: np.ndarray,
+               v_max: float, a_max: float, dt: float,
+               band: tuple[float, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """One step of following a moving ``target`` within ``|v| <= v_max``, ``|a| <= a_max`` (issue 15, B9 F2).
+
+    The command set-point of a tracking mode (compensation, an engineer's set-point): ``target`` is
+    where the command should be this tick, ``target_velocity`` how fast the target itself moves (the
+    compensator's extrapolation rate, a profile's derivative: a smooth signal, not a difference of
+    positions, which would carry every jump and every bit of noise into the feed-forward). A target
+    that moves within the limits is followed exactly (``p_new = target``). When it does not (the
+    compensator's reference jumps at each MRU sample, a fade-in that begins while the command still
+    moves, a short set-point), the command's velocity changes by at most ``a_max dt`` a tick, so its
+    second difference stays within ``a_max dt^2`` (REFERENCES.md B9 (iii)), and it closes the gap
+    without ringing: in the target's moving frame (gap ``d = target - v_t dt - p``, relative velocity
+    ``v_new - v_t``) the relative velocity wanted is :func:`ramp_step`'s discrete braking curve towards
+    the gap, landing on it when one step reaches it.
+
+    ``band`` ``(lo, hi)``: the command never passes these (the compensator's soft limits): its speed
+    towards each is capped by the same braking curve to it, so it stops at the band's edge within
+    ``a_max`` however fast the target arrives there (a command inside the curve stays inside it).
+
+    Why not a library (ruckig): its online trajectory generation is the right tool for a target state
+    known ahead; here the target is re-sampled every tick and one vectorised step of three axes per tick
+    is what the loop needs."""
+    check_positive("v_max", v_max)
+    check_positive("a_max", a_max)
+    check_positive("dt", dt)
+    p = np.asarray(position, float)
+    v = np.asarray(velocity, float)
+    v_t = np.clip(np.asarray(target_velocity, float), -v_max, v_max)
+    d = np.asarray(target, float) - v_t * dt - p
+    ad = a_max * dt
+
+    def curve(dist):
+        """The largest speed from which braking by ``a_max dt`` a step (the last step possibly less)
+        stops within ``dist`` exactly: with ``n`` whole braking steps it covers
+        ``dt (n + 1) (v - n a_max dt / 2)``, solved for ``v``. A speed on this curve is on it again, one
+        ``a_max dt`` lower, after its step; below ``a_max dt`` it lands on ``dist`` in one step."""
+        dist = np.maximum(dist, 0.0)
+        n = np.floor(np.sqrt(0.25 + 2.0 * dist / (ad * dt)) - 0.5 + 1e-12)
+        return dist / (dt * (n + 1.0)) + 0.5 * n * ad
+
+    v_rel = np.sign(d) * curve(np.abs(d))
+    v_new = np.clip(np.clip(v_t + v_rel, v - ad, v + ad), -v_max, v_max)
+    if band is not None:
+        v_new = np.clip(v_new, -curve(p - band[0]), curve(band[1] - p))
+    return p + v_new * dt, v_new

@@ -212,16 +212,27 @@ class ReplayGuard:
     (a replay of theirs is then stale by time); at most ``max_sessions`` are kept (only key holders
     create sessions)."""
 
-    def __init__(self, window_s: float = 30.0, max_sessions: int = 256, wall=time.time) -> None:
-        self.window_s, self.max_sessions, self.wall = float(window_s), int(max_sessions), wall
+    def __init__(self, window_s: float = 30.0, max_sessions: int = 256, wall=None) -> None:
+        # ``wall`` None: ``time.time`` looked up at each call (so a test can step the clock)
+        self.window_s, self.max_sessions = float(window_s), int(max_sessions)
+        self.wall = wall if wall is not None else (lambda: time.time())
         self._last: OrderedDict[str, tuple[int, float]] = OrderedDict()
 
-    def check(self, msg: BaseModel) -> None:
+    def check(self, msg: BaseModel) -> float | None:
+        """Raise :class:`AuthError` for a stale or replayed message. Returns ``None``, or for a STOP whose
+        time is outside the window, its clock offset [s]: a STOP is obeyed whatever the clocks say (a
+        wall-clock step of either host, an NTP correction, must never block a stop; REFERENCES.md
+        section 6). Its counter is still checked; a replayed STOP of a forgotten session can only stop
+        the deck, the safe direction."""
         now = self.wall()
         if msg.sid is None or msg.ctr is None or msg.t is None or msg.who is None or msg.role is None:
             raise AuthError("message", "<no who/role/sid/ctr/t>", "who, role, sid, ctr and t on the wire")
+        skew = None
         if abs(msg.t - now) > self.window_s:
-            raise AuthError("t", round(msg.t - now, 3), f"within {self.window_s:g} s of the runtime's clock (stale or replayed)")
+            if getattr(msg, "cmd", None) != "STOP":
+                raise AuthError("t", round(msg.t - now, 3),
+                                f"within {self.window_s:g} s of the runtime's clock (stale or replayed)")
+            skew = float(msg.t - now)
         for sid, (_, seen) in list(self._last.items()):
             if now - seen > 2 * self.window_s:
                 del self._last[sid]
@@ -232,6 +243,7 @@ class ReplayGuard:
         self._last.move_to_end(msg.sid)
         while len(self._last) > self.max_sessions:
             self._last.popitem(last=False)
+        return skew
 
 
 class ClientSession:

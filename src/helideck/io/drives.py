@@ -227,6 +227,7 @@ class SimDrives:
         self.pos = np.array(initial_m, float)
         self.force = np.zeros(3)
         self.encoder_offset = np.zeros(3)
+        self.stuck = np.zeros(3, bool)  # actuators that no longer move (a seized screw or brake)
         self.vel = np.zeros(3)
         self.target = self.pos.copy()
         self.fault = np.zeros(3, int)
@@ -267,6 +268,11 @@ class SimDrives:
     def inject_encoder_jump(self, axis: int, jump_m: float) -> None:
         """From now on the axis reports its position ``jump_m`` off (a slipped or glitching encoder)."""
         self.encoder_offset[int(axis)] += float(jump_m)
+
+    def inject_stuck(self, axis: int) -> None:
+        """From now on the axis's actuator does not move (seized): the drive stays enabled, reports no
+        fault and its true (frozen) position; only the following error shows it."""
+        self.stuck[int(axis)] = True
 
     def _tick(self, now: float) -> None:
         from helideck.control.supervisor import ramp_step
@@ -314,6 +320,7 @@ class SimDrives:
                 p = self.pos + 0.5 * (self.vel + v) * self.dt
                 land = (np.abs(e) < 1e-6) & (np.abs(v) < self.a_max * self.dt)
                 p, v = np.where(land, tgt, p), np.where(land, 0.0, v)
+            p, v = np.where(self.stuck, self.pos, p), np.where(self.stuck, 0.0, v)
             self.pos, self.vel = p, v
         else:  # the drives' generator, position loop, actuators and platform (the project's models)
             pl = self.plant

@@ -132,10 +132,20 @@ class EventLog:
               "t_mono": float(t_mono) if t_mono is not None else None,
               "t_wall": _dt.datetime.now(_dt.timezone.utc).isoformat(), **fields}
         data = _line(ev)
-        n = 0
-        while n < len(data):  # O_APPEND: each write lands at the end; a partial write is continued
-            n += os.write(self._fd, data[n:])
-        os.fsync(self._fd)
+        start = os.fstat(self._fd).st_size  # one writer: where this line begins
+        try:
+            n = 0
+            while n < len(data):  # O_APPEND: each write lands at the end; a partial write is continued
+                n += os.write(self._fd, data[n:])
+            os.fsync(self._fd)
+        except BaseException:
+            # not acknowledged: take the partial or unsynced line back, so that a retry neither writes
+            # after a torn line (damage inside) nor repeats a sequence number
+            try:
+                os.ftruncate(self._fd, start)
+            except OSError:
+                pass  # the torn tail is then truncated when the log is next opened
+            raise
         self.next_seq += 1
         return ev["seq"]
 

@@ -258,6 +258,45 @@ def _ns(t: float) -> int:
 
 
 # --------------------------------------------------------------------------------------------
+# the writer lock: one recorder per folder, and readers can tell a live recording from a closed one
+# --------------------------------------------------------------------------------------------
+_LOCK = ".writer.lock"
+
+
+def _take_writer_lock(folder: Path) -> int:
+    """An exclusive ``flock`` on ``folder/.writer.lock``, held while a Recorder writes there. The kernel
+    drops it when the process dies (``kill -9`` included), so a stale lock cannot outlive its writer."""
+    import fcntl
+
+    fd = os.open(folder / _LOCK, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        os.close(fd)
+        raise ParameterError("folder", str(folder), "a recording no other recorder is writing",
+                             detail="a live recorder holds its writer lock") from None
+    return fd
+
+
+def writer_alive(folder: str | os.PathLike[str]) -> bool:
+    """Whether a Recorder (of any process) is writing ``folder`` now."""
+    import fcntl
+
+    path = Path(folder) / _LOCK
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC)
+    except FileNotFoundError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except OSError:
+        return True
+    finally:
+        os.close(fd)  # closing drops the shared lock if it was taken
+    return False
+
+
+# --------------------------------------------------------------------------------------------
 # the recorder
 # --------------------------------------------------------------------------------------------
 class Recorder:
@@ -283,6 +322,9 @@ class Recorder:
         A chunk is written (to the kernel: survives ``kill -9``) this often; ``<= segment_s``.
     file_s : float, s
         A segment file is finished (footer, fsync) and the next one started this often.
+    file_bytes : int, optional
+        ... or as soon as it holds at least this many bytes (rotation by size; checked at each chunk, so
+        a file exceeds it by at most one chunk and its summary). ``None``: by time only.
     retry_s : float, s
         After a disk error, the writer retries with a new file after this long.
     stats_s : float, s
@@ -304,6 +346,7 @@ class Recorder:
         retry_s: float = 0.5,
         stats_s: float = 1.0,
         io: SegmentIO | None = None,
+        file_bytes: int | None = None,
     ) -> None:
         for name, v in (("segment_s", segment_s), ("flush_s", flush_s), ("file_s", file_s), ("retry_s", retry_s),
                         ("stats_s", stats_s)):
@@ -311,6 +354,10 @@ class Recorder:
                 raise ParameterError(name, v, "a finite number > 0 s")
         if isinstance(queue_max, bool) or not isinstance(queue_max, int) or queue_max < 1:
             raise ParameterError("queue_max", queue_max, "an integer >= 1")
+        if file_bytes is not None and (isinstance(file_bytes, bool) or not isinstance(file_bytes, int)
+                                       or file_bytes < 4096):
+            raise ParameterError("file_bytes", file_bytes, "None or an integer >= 4096 bytes")
+        self.file_bytes = file_bytes
         self.folder = Path(folder)
         self.segment_s = float(segment_s)
         self.flush_s = min(float(flush_s), self.segment_s)
@@ -324,6 +371,7 @@ class Recorder:
         if self.folder.exists() and not self.folder.is_dir():
             raise ParameterError("folder", str(self.folder), "a folder (a file of that name exists)")
         self.folder.mkdir(parents=True, exist_ok=True)
+        self._lock_fd: int | None = _take_writer_lock(self.folder)
         old = _read_info(self.folder)
         if old is None and any(not p.name.startswith(".") for p in self.folder.iterdir()):
             raise ParameterError("folder", str(self.folder), "an empty folder or an existing recording",
@@ -375,6 +423,7 @@ class Recorder:
         self._file_ids: dict[int, int] = {}
         self._file_index = 0
         self._file_deadline = 0.0
+        self._file_size = 0
         self._sync_due = False
         self._retry_at = 0.0
         self._stop = threading.Event()
@@ -533,6 +582,9 @@ class Recorder:
             if self._elog is not None:
                 self._elog.close()
                 self._elog = None
+        if self._lock_fd is not None and not self._thread.is_alive():
+            os.close(self._lock_fd)  # releases the writer lock
+            self._lock_fd = None
         if pending:
             raise OSError(errno.EIO, f"{pending} events could not be written to {self.folder / _EVENTS}")
 
@@ -637,12 +689,13 @@ class Recorder:
         w = Writer(sink, chunk_size=1 << 40, compression=CompressionType.ZSTD)
         w.start(profile="", library=f"helideck-recorder (mcap-python {version('mcap')})")
         self._fd, self._writer, self._sink, self._file_ids = fd, w, sink, {}
+        self._file_size = 0
         self._segments += 1
         self._file_deadline = time.monotonic() + self.file_s
         for ch in list(self._by_id.values()):
             self._register(ch)
         w.flush()
-        self._io.write(fd, sink.take())  # header, schemas, channels: also tests that the disk takes data
+        self._write(sink.take())  # header, schemas, channels: also tests that the disk takes data
 
     def _register(self, ch: _Channel) -> int:
         w = self._writer
@@ -691,12 +744,13 @@ class Recorder:
                 ch.blocks += 1
             if blocks:
                 w.flush()
-                self._io.write(self._fd, self._sink.take())
+                self._write(self._sink.take())
             self._records += n
             n = 0
-            if final or time.monotonic() >= self._file_deadline:
+            if (final or time.monotonic() >= self._file_deadline
+                    or (self.file_bytes is not None and self._file_size >= self.file_bytes)):
                 w.finish()
-                self._io.write(self._fd, self._sink.take())
+                self._write(self._sink.take())
                 self._io.fsync(self._fd)
                 self._io.close(self._fd)
                 self._fd = self._writer = self._sink = None
@@ -707,6 +761,10 @@ class Recorder:
             self._fail(exc, n)
             if final:
                 self._discard_pending()
+
+    def _write(self, data: bytes) -> None:
+        self._io.write(self._fd, data)
+        self._file_size += len(data)
 
     def _discard_pending(self) -> None:
         self._drain(limit=len(self._q))
@@ -1091,6 +1149,8 @@ class Recording:
     recorder : dict
         The recorder's own counters (channel ``_recorder``: ``t`` and :data:`STATS_FIELDS`, cumulative
         per session) and ``"session"``; empty arrays if none was recorded.
+    open_segments : list of str
+        With ``closed_only``: the live writer's files without a footer yet, left out (``"telemetry/NAME"``).
     """
 
     folder: Path
@@ -1103,6 +1163,7 @@ class Recording:
     segments: int
     recovered: list[str]
     recorder: dict[str, np.ndarray] = field(default_factory=dict)
+    open_segments: list[str] = field(default_factory=list)
 
     def rows(self, channel: str) -> int:
         return int(self.channels[channel]["t"].shape[0])
@@ -1129,10 +1190,15 @@ def open_recording(
     *,
     channels: Sequence[str] | None = None,
     sessions: Sequence[int] | None = None,
+    closed_only: bool = False,
 ) -> Recording:
     """Read a recording folder (in memory), recovering torn segment tails.
 
     ``channels`` / ``sessions`` restrict what is decoded (files of other sessions are not read).
+    ``closed_only``: while a Recorder is writing the folder (:func:`writer_alive`), its session's
+    files that have no footer yet are left out (listed in ``open_segments``), so only closed files are
+    read; without a live writer, a file without a footer is a torn one and is recovered as usual.
+
     Raises :class:`ParameterError` for a folder that is not a recording and :class:`LogCorruptError`
     for damage beyond a torn tail (a damaged record of a segment with a whole record after it, see
     :func:`_read_segment`; a broken event log inside; a bad ``info.json``), never another exception.
@@ -1146,9 +1212,17 @@ def open_recording(
     sess: dict[str, list[np.ndarray]] = {}
     fields: dict[str, tuple[str, ...]] = {}
     recovered = []
+    open_segments: list[str] = []
+    live = (int(info["sessions"][-1]["session"]) if closed_only and info["sessions"] and writer_alive(p)
+            else None)
     files = [f for f in _segment_files(p) if sessions is None or f[0] in set(sessions)]
+    read = []
     for s, _, path in files:
         seg = _read_segment(path)
+        if not seg.complete and s == live:
+            open_segments.append(f"{_TELEMETRY}/{path.name}")
+            continue
+        read.append(path)
         if not seg.complete:
             recovered.append(f"{_TELEMETRY}/{path.name}: {seg.note}")
         for name, fl, arr in seg.blocks:
@@ -1183,9 +1257,10 @@ def open_recording(
         channels=cols_of,
         fields=fields,
         session_of=session_of,
-        segments=len(files),
+        segments=len(read),
         recovered=recovered,
         recorder=stats,
+        open_segments=open_segments,
     )
 
 
@@ -1235,8 +1310,13 @@ def export_recording(folder: str | os.PathLike[str], out: str | os.PathLike[str]
     ``out/events.<fmt>`` with ``seq, session, t_mono, t_wall, code, text, fields`` (``fields`` the
     event's other keys as JSON) and ``out/manifest.json`` (rows per file, segments, recovered tails).
 
+    Only closed files are exported: while a Recorder is writing ``folder``, the file it has open is
+    left out (``open_segments`` of the manifest; export again after the run for the rest).
+
     Atomic as a set: every file is written (fsynced) into a hidden staging folder next to ``out``, which
-    is then renamed to ``out``; a failure before that leaves ``out`` as it was. ``out`` must not exist,
+    is then renamed to ``out``; a failure before that leaves ``out`` as it was. A kill leaves at most a
+    staging folder (``.<out>.*.staging``), never a file at ``out``; the next export removes the staging
+    folders of exports whose process is gone. ``out`` must not exist,
     or be an earlier export (it holds ``manifest.json``) or an empty folder, which is replaced.
     Returns the final paths, manifest last.
     """
@@ -1244,7 +1324,7 @@ def export_recording(folder: str | os.PathLike[str], out: str | os.PathLike[str]
 
     if fmt not in _FORMATS:
         raise ParameterError("format", fmt, "one of " + ", ".join(_FORMATS))
-    rec = open_recording(folder)
+    rec = open_recording(folder, closed_only=True)
     dest = Path(out)
     if dest.exists():
         if not dest.is_dir():
@@ -1279,9 +1359,10 @@ def export_recording(folder: str | os.PathLike[str], out: str | os.PathLike[str]
         "format": f"{FORMAT}-export", "table_format": fmt, "source": str(rec.folder.resolve()),
         "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(),
         "sessions": [s["session"] for s in rec.sessions], "segments": rec.segments, "recovered": rec.recovered,
-        "files": files,
+        "open_segments": rec.open_segments, "files": files,
     }
-    stage = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".staging", dir=dest.parent))
+    _remove_dead_staging(dest)
+    stage = Path(tempfile.mkdtemp(prefix=f".{dest.name}.{os.getpid()}.", suffix=".staging", dir=dest.parent))
     try:
         for fn, data, _ in tables:
             write_bytes(stage / fn, data)
@@ -1304,6 +1385,32 @@ def export_recording(folder: str | os.PathLike[str], out: str | os.PathLike[str]
         shutil.rmtree(stage, ignore_errors=True)
         raise
     return [dest / fn for fn, _, _ in tables] + [dest / "manifest.json"]
+
+
+def _remove_dead_staging(dest: Path) -> None:
+    """Clean up after killed exports in ``dest``'s folder: ``.<name>.<pid>.*.staging`` folders of a
+    process that is gone are removed; a ``.<name>.<pid>.old`` (an earlier export moved aside, the
+    killed export's rename not done) is put back at ``<name>`` if that is free, and removed otherwise."""
+    pat = re.compile(r"^\.(.+)\.(\d+)\.(.+\.staging|old)$")
+    for q in dest.parent.iterdir():
+        m = pat.match(q.name)
+        if not m or not q.is_dir():
+            continue
+        pid = int(m.group(2))
+        if pid == os.getpid():
+            continue  # this process's own (a concurrent export in another thread)
+        try:
+            os.kill(pid, 0)
+            continue  # that export is still running
+        except ProcessLookupError:
+            pass
+        except PermissionError:
+            continue  # another user's live process
+        home = dest.parent / m.group(1)
+        if m.group(3) == "old" and not home.exists():
+            os.rename(q, home)
+        else:
+            shutil.rmtree(q, ignore_errors=True)
 
 
 def _umask() -> int:

@@ -46,7 +46,8 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from helideck.control.compensation import OnlineCompensator
-from helideck.control.supervisor import MOVING_STATES, Command, Inputs, Mode, State, Supervisor, SupervisorConfig, ramp_step
+from helideck.control.supervisor import (MOVING_STATES, Command, Inputs, Mode, State, Supervisor, SupervisorConfig,
+                                         ramp_step, track_step)
 from helideck.control.trajectory import unit_profile
 from helideck.dynamics.statics import payload_forces
 from helideck.errors import ConfigError, HelideckError, ParameterError
@@ -59,6 +60,8 @@ STATE_CODES = {s: i for i, s in enumerate(State)}
 MODE_CODES = {m: i for i, m in enumerate(Mode)}
 LEAD_TICKS = 0.0  # extra prediction horizon in ticks (see docs/runtime.md: 2 ticks made the loopback residual worse)
 _TRACKED = (Mode.TRACK, Mode.HOLD_POSITION, Mode.RAMP_NEUTRAL, Mode.HOMING, Mode.SETPOINT)
+#: the modes whose command moves on its own (its position and velocity carry over into the next mode)
+_FOLLOWED = (Mode.TRACK, Mode.HOLD_POSITION, Mode.RAMP_NEUTRAL, Mode.SETPOINT)
 VERDICT_CODES = {"VALID": 0, "INVALID": 1, "OUT_OF_RANGE": 2, "FROZEN": 3, "STALE": 4, "LOSSY": 5}
 
 
@@ -454,7 +457,7 @@ class _ControlPort:
                 continue
             try:
                 msg = parse_body(body)
-                self.guard.check(msg)
+                skew = self.guard.check(msg)
             except AuthError as exc:
                 self.rejected += 1
                 rejects.append(str(exc))
@@ -464,7 +467,10 @@ class _ControlPort:
                 out.append((addr, None, exc, _echo(body)))
                 continue
             self.accepted += 1
-            out.append((addr, msg, None, {"sid": msg.sid, "ctr": msg.ctr}))
+            echo = {"sid": msg.sid, "ctr": msg.ctr}
+            if skew is not None:  # a STOP outside the time window: obeyed, and the offset reported
+                echo["clock_skew_s"] = round(skew, 3)
+            out.append((addr, msg, None, echo))
         return out, rejects
 
     def reply(self, addr, obj: dict) -> None:
@@ -899,6 +905,7 @@ class Runtime:
         gc.freeze()  # the start-up heap out of the collector's way: no full collection inside a tick
         L_cmd = self.home.copy()
         v_cmd = np.zeros(3)
+        target_prev = L_cmd.copy()  # the tracking modes' target of the tick before (track_step)
         have_meas = False
         ctrl_word = None
         reset_tick = False
@@ -1099,6 +1106,11 @@ class Runtime:
                             continue
                         last_auth = now
                         c = msg.cmd
+                        if "clock_skew_s" in echo:
+                            rec.event("CLOCK_SKEW", f"{c} from {msg.who} obeyed although its time is "
+                                      f"{echo['clock_skew_s']:+.3f} s off the runtime's wall clock (a clock step?)",
+                                      t_mono=now, severity="warning", who=msg.who, role=msg.role,
+                                      clock_skew_s=echo["clock_skew_s"])
                         if c in ("START", "SETPOINT", "HOME"):  # a remote client takes charge: the deadman arms
                             deadman_armed = True
                         from helideck.io.control_msg import role_allows
@@ -1201,7 +1213,9 @@ class Runtime:
                 stage = "control"
                 prev = L_cmd.copy()
                 if mode is Mode.HOMING:
-                    if mode_prev is not Mode.HOMING:
+                    if mode_prev not in (Mode.HOMING, *_FOLLOWED):
+                        # from rest (disabled, stopped): from the legs. From a moving command (HOME while a
+                        # hold still brakes) the ramp goes on from its position and velocity (F5)
                         L_cmd, v_cmd = L_use.copy(), np.zeros(3)
                     # the ramp begins once every drive reports enabled (F4); until then the set-point stays
                     # where the legs were when HOMING began
@@ -1213,11 +1227,17 @@ class Runtime:
                 elif mode is Mode.TRACK and ref is not None:
                     if mode_prev is not Mode.TRACK:
                         fade_from, t_enter = L_cmd.copy(), now
-                    s = float(unit_profile(np.array([(now - t_enter) / self.fade_s]))[0, 0]) if self.fade_s > 0 else 1.0
+                    if self.fade_s > 0:
+                        u = unit_profile(np.array([(now - t_enter) / self.fade_s]))[0]
+                        s, s_dot = float(u[0]), float(u[1]) / self.fade_s
+                    else:
+                        s, s_dot = 1.0, 0.0
                     target = fade_from + s * (ref[0] - fade_from)
-                    # last guard: no set-point step beyond the speed limit (a glitch never becomes a jump)
-                    L_cmd = prev + np.clip(target - prev, -self.v_max * T, self.v_max * T)
-                    v_cmd = (L_cmd - prev) / T
+                    v_target = s * ref[1] + s_dot * (ref[0] - fade_from)
+                    # the set-points follow the reference within v_max and a_max (F2: the reference jumps at
+                    # each MRU sample; F3: a START while a hold still brakes): a glitch never becomes a jump
+                    L_cmd, v_cmd = track_step(prev, v_cmd, target, v_target, self.v_max, self.a_max, T,
+                                              band=self.comp.soft)
                 elif mode is Mode.SETPOINT:
                     if sp_new is not None or sp_q1 is None:  # a new target: from where the command is now
                         sp_q0 = self._q_of(L_cmd)
@@ -1226,8 +1246,13 @@ class Runtime:
                     s = float(unit_profile(np.array([(now - sp_t0) / sp_T]))[0, 0])
                     ik = kin.ik_batch((sp_q0 + s * (sp_q1 - sp_q0))[None])
                     target = ik.lengths[0] if ik.status[0] == 0 else prev
-                    L_cmd = prev + np.clip(target - prev, -self.v_max * T, self.v_max * T)
-                    v_cmd = (L_cmd - prev) / T
+                    if mode_prev is not Mode.SETPOINT or sp_new is not None:
+                        target_prev = target.copy()
+                    # within v_max and a_max (F6: a short set-point's quintic may ask more than a_max); the
+                    # profile is smooth, so its velocity is the difference of its samples
+                    L_cmd, v_cmd = track_step(prev, v_cmd, target, (target - target_prev) / T, self.v_max,
+                                              self.a_max, T)
+                    target_prev = target
                 elif mode is Mode.RAMP_NEUTRAL:
                     L_cmd, v_cmd = ramp_step(L_cmd, v_cmd, self.home, self.v_max, self.a_max, T)
                 elif mode is Mode.HOLD_POSITION:
