@@ -808,11 +808,15 @@ def test_event_on_full_disk_is_kept_in_order_and_written_later(tmp_path, monkeyp
         proxy.full = False
         time.sleep(0.3)
         assert rec.stats["events_pending"] == 0
-        proxy.fsync_fails = 1  # the line is written, its fsync fails: it must not be written twice
-        assert rec.event("F") == 5 and rec.stats["events_pending"] == 0
-        assert rec.event("G") == 6
+        # the line is written, its fsync fails: the event log takes the line back (it is not durable),
+        # so F stays pending and is written once, before G; never twice
+        proxy.fsync_fails = 1
+        assert rec.event("F") == 5 and rec.stats["events_pending"] == 1
+        assert [e["code"] for e in read_events(folder / "events.jsonl")][-1] == "E"
+        assert rec.event("G") == 6 and rec.stats["events_pending"] == 0
     ev = read_events(folder / "events.jsonl")
     assert [e["code"] for e in ev][-3:] == ["E", "F", "G"] and [e["seq"] for e in ev] == list(range(7))
+    assert "t_wall_queued" in ev[-2]  # F: written later than it was logged, and it says so
 
 
 # ------------------------------------------------------------------------------------------------
