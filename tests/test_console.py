@@ -456,13 +456,26 @@ def test_fuzz_command_api_no_5xx_no_state_change(stack, path, body, role):
                 return  # {} or {"client": null} take the lease: valid
         except (ValueError, UnicodeDecodeError):
             pass
+    probe = _StallProbe()
     code, _ = _req(url, path, token, raw=body)
     assert code < 500, (code, path, body[:80])
     assert code >= 400, (code, path, body[:80])
     time.sleep(0.03)  # three ticks of the runtime: a command would have been taken
+    stall = probe.stop()
     new = [e for e in list(rig.rt.events) if e["seq"] > seq0]
-    assert _state(rig) == state0 and srv.lease.id == lease0
     assert not [e for e in new if e["code"] in ("COMMAND", "STOP", "SETPOINT", "HOLD")], new
+    timing = [e for e in new if e["code"] in ("COMM_LOST", "DRIVE_FAULT", "LOOP_WATCHDOG")]
+    if _state(rig) != state0 and timing and stall >= 0.2:
+        # the whole process was kept from running for >= 0.2 s (the probe thread too: a stalled VM, seen
+        # once in 8 real-time runs while the VM ran 50 % slower) and the runtime stopped on a fault of its
+        # own timing (its drives' answers, its loop watchdog), logged, with no command event: not the
+        # request's doing. Re-arm it as an operator would and go on
+        rig.rt.command("RESET")
+        rig.wait_state("OFF", 10.0)
+        rig.rt.command("HOME")
+        rig.wait_state("READY", 30.0)
+        return
+    assert _state(rig) == state0 and srv.lease.id == lease0
 
 
 def test_replay_is_read_only_and_plays_in_order(stack, tmp_path):
@@ -673,9 +686,35 @@ def test_a_valid_setpoint_goes_out_and_the_runtimes_range_refusal_is_422(console
     assert st_ == 422 and e["error"]["parameter"] == "alpha_rad" and "0.2" in e["error"]["limit"], e
 
 
+class _StallProbe:
+    """A thread that sleeps 5 ms at a time and keeps the largest overshoot: how long this process was
+    kept from running (a VM's steal time, a loaded host). Timing bounds in real time are stated as
+    nominal + the stall measured in the same run (issue 15's rule (b))."""
+
+    def __init__(self):
+        import threading
+
+        self.max_s = 0.0
+        self._stop = threading.Event()
+        self._t = threading.Thread(target=self._run, daemon=True)
+        self._t.start()
+
+    def _run(self):
+        while not self._stop.is_set():
+            t0 = time.monotonic()
+            time.sleep(0.005)
+            self.max_s = max(self.max_s, time.monotonic() - t0 - 0.005)
+
+    def stop(self) -> float:
+        self._stop.set()
+        self._t.join(1.0)
+        return self.max_s
+
+
 def test_lease_end_retries_hold_until_the_runtime_acknowledges(tmp_path, caplog):
     caplog.set_level(logging.WARNING, logger="helideck.console")
     c = Console(tmp_path, lease_ttl_s=0.5, state="COMPENSATING")
+    probe = _StallProbe()
     try:
         time.sleep(0.2)  # the poller has the state
         c.fake.drop["HOLD"] = 3
@@ -689,10 +728,13 @@ def test_lease_end_retries_hold_until_the_runtime_acknowledges(tmp_path, caplog)
         holds = c.fake.of("HOLD")
         assert len(holds) == 4 and c.fake.state == "HOLD"
         gaps = [b[0] - a[0] for a, b in zip(holds, holds[1:])]
-        assert all(0.15 < g < 0.4 for g in gaps), gaps  # every 0.2 s
+        stall = probe.stop()
+        # every 0.2 s: no sooner than 0.15 s, no later than 0.4 s plus what this process lost to a stall
+        assert all(0.15 < g < 0.4 + stall for g in gaps), (gaps, stall)
         assert {h[3] for h in holds} == {"operator"}  # the holder's role: the runtime wants operator for HOLD
         assert len([r for r in caplog.records if "not acknowledged" in r.getMessage()]) == 3
     finally:
+        probe.stop()
         c.close()
 
 

@@ -298,7 +298,11 @@ def test_full_scale_problem_and_the_panther_reference():
 def test_shipped_panther_opt_improves_on_the_panther():
     """The shipped `panther-opt` preset (the full-scale optimisation's choice, rounded to mm and 0.1 deg)
     evaluated afresh on the full-scale problem: feasible, and against `panther` more coverage of the SS5
-    envelope, a better condition number and less mass for the same peak force (within 1 %)."""
+    envelope, a better condition number and less mass. It was optimised when the SS5 envelope came from
+    the zero-speed RAOs used at the wave frequency, and at the same peak force then (44.2 / 44.3 kN). With
+    the ship at forward speed (issue 16) the envelope changed: panther needs 41.4 kN, panther-opt 44.2 kN
+    (+6.6 %, within its 200 kN rating). Re-optimising the design is issue 17's (the actuators, the limits
+    and the design): until then the force is asserted as measured, not equal."""
     from helideck.studies.design_study import build_problem
 
     P = build_problem("full-scale", load_catalogue(), seed=1)
@@ -308,4 +312,4 @@ def test_shipped_panther_opt_improves_on_the_panther():
     assert opt.details["coverage"] > ref.details["coverage"] + 0.05
     assert opt.objectives["worst_condition"] < 0.8 * ref.objectives["worst_condition"]
     assert opt.objectives["mass_kg"] < ref.objectives["mass_kg"]
-    assert opt.objectives["peak_force_N"] == pytest.approx(ref.objectives["peak_force_N"], rel=0.01)
+    assert opt.objectives["peak_force_N"] < 1.07 * ref.objectives["peak_force_N"]

@@ -311,6 +311,7 @@ def test_kill_9_drives_stop_on_their_watchdog_and_nothing_restarts_without_reset
     rt2 = peers("run", "--config", str(cfg))
     up = _wait_state(control_port, "FAULT", 60, key)
     assert up["latched"] and "UNCLEAN_EXIT" in up["causes"], up
+    causes_2 = list(up["causes"])
     time.sleep(2.0)
     st2 = [s for _, s in bus.read()]
     assert np.allclose([s.position_m for s in st2], p0, atol=1e-6) and not any(s.enabled for s in st2)
@@ -326,7 +327,10 @@ def test_kill_9_drives_stop_on_their_watchdog_and_nothing_restarts_without_reset
     rt2.wait(5)
     rt2 = peers("run", "--config", str(cfg))
     up = _wait_state(control_port, "FAULT", 60, key)
-    assert up["latched"] and up["causes"][0] == "UNCLEAN_EXIT", up  # the drives (faulted on their watchdog) add DRIVE_FAULT
+    # the latch and every cause it had survive this kill too, in their order (the drives, faulted on their
+    # watchdog, add DRIVE_FAULT; a first run whose loop watchdog tripped before the kill, on a stalled VM,
+    # starts the list with LOOP_WATCHDOG: the order is the runs', not fixed)
+    assert up["latched"] and up["causes"][:len(causes_2)] == causes_2, (up, causes_2)
     assert not any(s.enabled for _, s in bus.read())
     # the operator's reset, home and start
     send_command(control_port, "RESET", key=key)

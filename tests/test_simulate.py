@@ -127,6 +127,35 @@ def test_short_run_levels_the_deck(short_run):
     assert m["heave"]["top_shr_m_s"] < m["heave"]["deck_shr_m_s"]
 
 
+def test_short_run_summary_and_limit_table_agree(short_run):
+    """Issue 16: the limits are scored on the record the summary's statistics come from (the plant rate;
+    before, a 20 Hz decimation without an anti-alias filter gave 0.1246 deg in the table against 0.190 deg
+    in the summary): on every angle criterion the table's worst and the summary's maximum agree within 2 %."""
+    _, m = short_run
+    for which in ("ship_deck", "compensated_top"):
+        crit = m["limits"][which]["criteria"]
+        stats = m[which]
+        for key, stat in (("roll", "roll_max_deg"), ("pitch", "pitch_max_deg"), ("inclination", "inclination_max_deg")):
+            if key in crit and crit[key]["statistic"] == "max":
+                assert crit[key]["worst"] == pytest.approx(stats[stat], rel=0.02), (which, key, crit[key], stats[stat])
+
+
+def test_ship_model_is_recorded_and_a_speed_beyond_the_rao_set_is_refused_before_the_run(short_run):
+    from helideck.studies.simulate import prepare
+
+    _, m = short_run
+    assert "encounter-frequency" in m["ship"]["response"] and m["ship"]["roll_damping"]["model"] == "constant"
+    data = load_shipped_scenario("default").to_dict()
+    data["ship"] = {**data["ship"], "speed_kn": 30.0}
+    with pytest.raises(ConfigError, match=r"ship.speed_kn = 30 is invalid: must be <= 21 kn"):
+        prepare(scenario_from_mapping(data, origin="test"))
+    for bad in ({"roll_damping_model": "ikeda", "roll_damping_ratio": 0.1}, {"bilge_keel_breadth_m": 0.4}):
+        data = load_shipped_scenario("default").to_dict()
+        data["ship"] = {**data["ship"], **bad}
+        with pytest.raises(ConfigError, match="ship"):
+            scenario_from_mapping(data, origin="test")
+
+
 def test_short_run_touchdown_and_identification(short_run):
     _, m = short_run
     td, idn = m["touchdown"], m["identification"]

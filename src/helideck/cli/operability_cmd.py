@@ -73,6 +73,10 @@ def operability(
         raise ParameterError("--duration", duration, "> 0 s")
     sc = load_scenario(scenario)
     pp = prepare(sc)
+    from helideck.studies.simulate import check_rao_covers
+
+    for v in vs:  # the RAO set's speed range, before the study runs
+        check_rao_covers(pp.rao, float(v), 0.0, speed_key="--speeds")
     tab, cells = _scatter(scatter)
     extra = {"scenario": sc.to_dict(), "scatter": {"name": tab.name, "source": tab.source}, "headings_deg": heads.tolist(),
              "speeds_kn": vs.tolist(), "mode": mode}

@@ -178,6 +178,11 @@ def seastate(
         if not rao_file.is_file():
             raise ParameterError("--rao", str(rao_file), "an existing .nc or .csv file")
         rao = load_netcdf(rao_file) if rao_file.suffix.lower() == ".nc" else load_csv(rao_file)
+    from helideck.sea.rao import load_shipped
+    from helideck.studies.simulate import check_rao_covers
+
+    check_rao_covers(rao if rao is not None else load_shipped(), speed, heading, speed_key="--speed",
+                     heading_key="--heading")  # before anything runs
     from rich.console import Console
     from rich.progress import Progress
 

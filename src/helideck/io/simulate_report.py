@@ -281,6 +281,18 @@ def _report(res, out: Path, files: dict) -> str:
     rep.table(["quantity", "uncompensated deck", "compensated top"], rows, caption="Motion statistics after the fade-in "
               f"(t >= {m['evaluated_from_s']:.0f} s); sig = significant amplitude, 2 x standard deviation.")
     rep.figure(_fig_motion(res), "Deck motion at the helideck and the compensated top.", "Deck and top motion")
+    ship = m.get("ship") or {}
+    rd = ship.get("roll_damping") or {}
+    rows = [("ship response", ship.get("response") or "zero-speed RAO table"), ("roll damping model", rd.get("model", "constant"))]
+    if rd.get("model") == "ikeda":
+        rows += [("equivalent roll damping (fraction of critical)", rd.get("zeta_equivalent")),
+                 ("significant roll of the linearised model [deg]", rd.get("significant_roll_deg")),
+                 ("iterations", rd.get("iterations"))]
+        rows += [(f"component: {k.replace('_', ' ')} [N m s/rad]", v) for k, v in (rd.get("components_N_m_s") or {}).items()]
+        rows += [("method", rd.get("method"))]
+    elif rd.get("roll_damping_ratio") is not None:
+        rows += [("roll damping (fraction of critical, constant)", rd.get("roll_damping_ratio"))]
+    rep.table(["ship model", "value"], rows, caption="How the ship's response was computed (docs/sea.md, section 3).")
 
     rep.section("Compensated top: residual vs uncompensated", "residual")
     rep.table(["quantity", "reduction [%]"], [(k.replace("_", " "), v) for k, v in red.items()])

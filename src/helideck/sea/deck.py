@@ -19,9 +19,10 @@ forward, y to port, z up.
 
 Encounter frequency: a ship at speed U meets a wave of frequency w travelling in direction beta (beta = 0
 following seas, pi head seas; the RAO set's convention) at ``w_e = w - w^2 U cos(beta) / g`` (deep water).
-The zero-speed RAO is evaluated at the wave frequency (amplitude and phase per unit wave amplitude) and the
-response evolves at the encounter frequency: the standard zero-speed approximation (speed-dependent
-hydrodynamic coefficients, as strip theory gives them, are not modelled; ``docs/sea.md``).
+The ship's response to that wave (amplitude and phase per unit wave amplitude) is the RAO set's at speed U
+(``rao(w, beta)``, :meth:`helideck.sea.rao.RAOSet.interp` with ``speed_m_s``): the equations of motion
+solved at the encounter frequency, with the wave's force at its own frequency and the forward-speed terms
+of strip theory (:mod:`helideck.sea.forward_speed`, issue 16). The response evolves at ``w_e``.
 
 Synthesis: the wave spectrum is discretised finely in wave frequency (and direction, for a spread sea);
 every component is mapped to its encounter frequency and accumulated, as a complex amplitude with its own
@@ -332,6 +333,7 @@ def sea_state_deck_motion(
     rao=None,
     location: HelideckLocation | None = None,
     omega_range: tuple[float, float] = (0.15, 3.0),
+    roll_damping=None,
 ) -> DeckMotionRecord:
     """Deck motion at the helideck for a sea state, the ship's RAOs and its speed and heading.
 
@@ -345,6 +347,10 @@ def sea_state_deck_motion(
     rao : :class:`~helideck.sea.rao.RAOSet`, default the shipped Sierra-class set
         (:func:`~helideck.sea.rao.load_shipped`)
     location : the helideck lever arm (default :class:`HelideckLocation`)
+    roll_damping : :class:`~helideck.sea.roll_damping.RollDampingModel`, optional
+        The roll damping from Ikeda's components, linearised for this sea state, heading and speed
+        (:func:`~helideck.sea.roll_damping.equivalent_roll_damping`), in place of the set's constant
+        fraction of critical; the converged result is in ``inputs["roll_damping"]``.
     """
     from helideck.sea.rao import load_shipped
     from helideck.sea.spectra import cos2s_spreading
@@ -360,14 +366,34 @@ def sea_state_deck_motion(
                              f"({MIN_PEAK_PERIODS:g} peak periods of T_p = {tp:.4g} s)",
                              "a shorter record does not represent the spectrum")
     raos = load_shipped() if rao is None else rao
+    U = raos.check_speed(speed_m_s)  # refused before anything is synthesised
+    raos.check_heading(beta_rad)
     kw = {}
     if sea.spreading_s > 0.0:
         kw = {"spreading": lambda th: cos2s_spreading(th, 0.0, sea.spreading_s),
               "n_directions": int(sea.n_directions)}
-    rec = deck_motion(S, raos.interp, beta_rad, speed_m_s, duration_s, rate_hz, seed, location,
+    roll = None
+    if roll_damping is not None:
+        from helideck.sea.roll_damping import equivalent_roll_damping
+
+        wgrid = np.linspace(max(omega_range[0], raos.omega[0]), min(omega_range[1], raos.omega[-1]), 800)
+        roll = equivalent_roll_damping(raos, roll_damping, wgrid, S(wgrid), beta_rad, U)
+
+    def rao_at_speed(w, b):
+        return raos.interp(w, b, speed_m_s=U, roll_extra=None if roll is None else roll.extra_b44)
+
+    rec = deck_motion(S, rao_at_speed, beta_rad, speed_m_s, duration_s, rate_hz, seed, location,
                       omega_range=omega_range, **kw)
+    from helideck.sea.forward_speed import COURSE_KEEPING_PERIOD_S
+
     rec.inputs.update({"sea_state": sea.to_dict(),
                        "rao": {k: raos.attrs.get(k) for k in ("vessel", "bem_solver", "mesh_panels_hull",
                                                               "roll_damping_ratio", "source", "created")
-                               if raos.attrs.get(k) is not None}})
+                               if raos.attrs.get(k) is not None},
+                       "roll_damping": ({"model": "constant", "roll_damping_ratio": raos.attrs.get("roll_damping_ratio")}
+                                        if roll is None else {"model": "ikeda", **roll_damping.to_dict(), **roll.to_dict()}),
+                       "ship_response": ("zero-speed RAO table" if U == 0.0 and roll is None else
+                                         "encounter-frequency equations of motion with Salvesen-Tuck-Faltinsen "
+                                         f"speed terms, course keeping {COURSE_KEEPING_PERIOD_S:g} s "
+                                         "(helideck.sea.forward_speed)")})
     return rec

@@ -14,7 +14,9 @@ Conventions (fixed by the format; docs/ship_rao.md derives them)
   (Capytaine and WAMIT use exp(-i omega t): their RAOs are the complex conjugates of ours.)
 * Units: SI and radians; RAO of a translation in m/m, of a rotation in rad/m. The CSV format
   below uses deg/m and degrees, as vessel RAO tables usually do.
-* Zero forward speed (see :func:`helideck.sea.bem.encounter_frequency` for how speed enters).
+* The table is the zero-speed response. At forward speed :meth:`RAOSet.interp` (``speed_m_s > 0``)
+  solves the equations of motion at the encounter frequency from the set's hydrodynamic coefficients
+  (:mod:`helideck.sea.forward_speed`); a set without coefficients (a CSV table) is zero-speed only.
 
 Interpolation rule (:meth:`RAOSet.interp`)
 ------------------------------------------
@@ -56,6 +58,7 @@ change sign); pass ``mirror=False`` to forbid that.
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import math
 import os
@@ -76,6 +79,7 @@ __all__ = [
     "ROTATION_DOFS",
     "CONVENTION_ATTRS",
     "RAOSet",
+    "bilinear_table",
     "long_wave_limit",
     "mirror_directions",
     "load_netcdf",
@@ -112,6 +116,29 @@ CONVENTION_ATTRS: Mapping[str, str] = MappingProxyType({
 
 
 # ----------------------------------------------------------------------------------------------
+def bilinear_table(grid_w: np.ndarray, grid_b: np.ndarray, table: np.ndarray, w: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``table`` (n_omega, n_dir, k) at (w, b) pairs: linear in omega (clamped to the grid: callers apply
+    their own rule outside it), periodic-linear in beta; shape (k, N)."""
+    w = np.clip(np.asarray(w, float), grid_w[0], grid_w[-1])
+    b = np.asarray(b, float)
+    i = np.clip(np.searchsorted(grid_w, w, side="right") - 1, 0, grid_w.size - 2)
+    s = (w - grid_w[i]) / (grid_w[i + 1] - grid_w[i])
+    nb = grid_b.size
+    if nb == 1:
+        r = table[:, 0, :]
+        return ((1 - s)[:, None] * r[i] + s[:, None] * r[i + 1]).T
+    ext = np.concatenate([grid_b, [grid_b[0] + _TWO_PI]])
+    bd = np.mod(b, _TWO_PI)
+    bd = np.where(bd < ext[0], bd + _TWO_PI, bd)
+    j = np.clip(np.searchsorted(ext, bd, side="right") - 1, 0, nb - 1)
+    t = (bd - ext[j]) / (ext[j + 1] - ext[j])
+    j1 = (j + 1) % nb
+    r = table
+    val = ((1 - s) * (1 - t))[:, None] * r[i, j] + (s * (1 - t))[:, None] * r[i + 1, j] \
+        + ((1 - s) * t)[:, None] * r[i, j1] + (s * t)[:, None] * r[i + 1, j1]
+    return val.T.copy()
+
+
 def long_wave_limit(omega, beta, g: float = _G) -> np.ndarray:
     """Exact omega -> 0 limit of the RAOs, complex (6, N): the hull follows the wave surface.
 
@@ -267,13 +294,25 @@ class RAOSet:
         return float(self.attrs.get("gravity_m_s2", _G))
 
     # -- interpolation ------------------------------------------------------------------------
-    def interp(self, omega, beta, *, below: str = "long_wave", above: str = "zero") -> np.ndarray:
+    def interp(self, omega, beta, *, below: str = "long_wave", above: str = "zero",
+               speed_m_s: float = 0.0, roll_extra=None) -> np.ndarray:
         """Complex RAOs at (omega, beta) pairs, shape (6, N).
 
         ``omega`` (rad/s, >= 0) and ``beta`` (rad, any real, periodic) broadcast against each
         other and are flattened to N points. See the module docstring for the rule outside the
         tabulated band (``below``: "long_wave" | "hold" | "raise"; ``above``: "zero" | "hold" |
         "raise").
+
+        ``speed_m_s`` > 0: the response of the ship at that speed, per unit amplitude of a wave of
+        frequency ``omega`` (it oscillates at the encounter frequency): within the band, solved from
+        the coefficients at the encounter frequency (:func:`helideck.sea.forward_speed.encounter_raos`);
+        outside it, the zero-speed rules above (below the band the hull follows the long wave at any
+        speed; above it, nothing). Refused for a set without coefficients and beyond the set's speed
+        range (:func:`helideck.sea.forward_speed.max_speed_m_s`).
+
+        ``roll_extra``: a roll damping other than the set's (a callable of the encounter frequency,
+        :meth:`helideck.sea.roll_damping.RollDampingResult.extra_b44`): the responses within the band
+        are then solved from the coefficients at any speed, 0 included.
         """
         if below not in ("long_wave", "hold", "raise"):
             raise ParameterError("below", below, "'long_wave', 'hold' or 'raise'")
@@ -295,6 +334,13 @@ class RAOSet:
             raise ParameterError("omega", float(w[hi].max()), f"<= {wmax:.6g} rad/s (tabulated band)")
         wc = np.clip(w, wmin, wmax)
         out = self._bilinear(wc, b)
+        if speed_m_s != 0.0 or roll_extra is not None:
+            U = self.check_speed(speed_m_s)
+            inside = ~lo & ~hi
+            if inside.any() and (U > 0.0 or roll_extra is not None):
+                from helideck.sea.forward_speed import encounter_raos
+
+                out[:, inside] = encounter_raos(self.speed_coefficients, w[inside], b[inside], U, roll_extra=roll_extra)
         if lo.any() and below == "long_wave":
             g = self.gravity_m_s2
             lim_w = long_wave_limit(w[lo], b[lo], g)
@@ -305,23 +351,70 @@ class RAOSet:
         return out
 
     def _bilinear(self, w: np.ndarray, b: np.ndarray) -> np.ndarray:
-        grid_w = self.omega
-        i = np.clip(np.searchsorted(grid_w, w, side="right") - 1, 0, grid_w.size - 2)
-        s = (w - grid_w[i]) / (grid_w[i + 1] - grid_w[i])
-        nb = self.wave_direction.size
-        if nb == 1:
-            r = self.rao[:, 0, :]
-            return ((1 - s)[:, None] * r[i] + s[:, None] * r[i + 1]).T
-        ext = np.concatenate([self.wave_direction, [self.wave_direction[0] + _TWO_PI]])
-        bd = np.mod(b, _TWO_PI)
-        bd = np.where(bd < ext[0], bd + _TWO_PI, bd)
-        j = np.clip(np.searchsorted(ext, bd, side="right") - 1, 0, nb - 1)
-        t = (bd - ext[j]) / (ext[j + 1] - ext[j])
-        j1 = (j + 1) % nb
-        r = self.rao
-        val = ((1 - s) * (1 - t))[:, None] * r[i, j] + (s * (1 - t))[:, None] * r[i + 1, j] \
-            + ((1 - s) * t)[:, None] * r[i, j1] + (s * t)[:, None] * r[i + 1, j1]
-        return val.T.copy()
+        return bilinear_table(self.omega, self.wave_direction, self.rao, w, b)
+
+    # -- forward speed ------------------------------------------------------------------------
+    @property
+    def length_m(self) -> float | None:
+        v = self.attrs.get("hull_length_m")
+        return float(v) if v is not None else None
+
+    def max_speed_m_s(self) -> float | None:
+        """The highest speed [m/s] :meth:`interp` computes responses for (None: zero-speed only)."""
+        from helideck.sea.forward_speed import max_speed_m_s
+
+        if self.coefficients is None or self.length_m is None:
+            return None
+        return max_speed_m_s(self.length_m, self.gravity_m_s2)
+
+    def check_speed(self, speed_m_s: float) -> float:
+        """``speed_m_s`` as a float if this set gives responses at it, else :class:`ParameterError`
+        naming the value and the limit (before any run starts)."""
+        try:
+            U = float(speed_m_s)
+        except (TypeError, ValueError):
+            raise ParameterError("speed_m_s", speed_m_s, "a number of m/s") from None
+        if not math.isfinite(U) or U < 0.0:
+            raise ParameterError("speed_m_s", U, ">= 0 m/s")
+        if U == 0.0:
+            return U
+        umax = self.max_speed_m_s()
+        if umax is None:
+            raise ParameterError("speed_m_s", U, "0 m/s for this RAO set",
+                                 "it has no hydrodynamic coefficients (a zero-speed table, e.g. a CSV file), "
+                                 "so its responses at speed cannot be computed")
+        if U > umax * (1 + 1e-12):
+            from helideck.sea.forward_speed import MAX_FROUDE
+
+            raise ParameterError("speed_m_s", U, f"<= {umax:.4g} m/s ({umax / 0.514444:.3g} kn: Froude number "
+                                 f"{MAX_FROUDE:g} for L = {self.length_m:g} m), the RAO set's speed range")
+        return U
+
+    def check_heading(self, beta: float, max_gap_rad: float = math.radians(45.0)) -> float:
+        """``beta`` if the set covers it: a tabulated direction, or between two that are at most
+        ``max_gap_rad`` apart (periodically); else :class:`ParameterError` naming the tabulated ones."""
+        b = float(np.mod(float(beta), _TWO_PI))
+        d = self.wave_direction
+        if np.any(np.abs(np.angle(np.exp(1j * (d - b)))) < 1e-9):
+            return float(beta)
+        ext = np.concatenate([d, [d[0] + _TWO_PI]])
+        bb = b if b >= ext[0] else b + _TWO_PI
+        j = int(np.clip(np.searchsorted(ext, bb, side="right") - 1, 0, d.size - 1))
+        gap = ext[j + 1] - ext[j] if d.size > 1 else _TWO_PI
+        if gap > max_gap_rad + 1e-12:
+            raise ParameterError("heading", round(math.degrees(b), 6),
+                                 f"a wave direction the RAO set covers: one of {', '.join(f'{math.degrees(x):g}' for x in d)} "
+                                 f"deg, or between two at most {math.degrees(max_gap_rad):g} deg apart")
+        return float(beta)
+
+    @functools.cached_property
+    def speed_coefficients(self):
+        """:class:`~helideck.sea.forward_speed.SpeedCoefficients` of this set (cached)."""
+        from helideck.sea.forward_speed import SpeedCoefficients
+
+        if self.coefficients is None or self.length_m is None:
+            raise ParameterError("coefficients", None, "hydrodynamic coefficients and hull_length_m in the RAO set")
+        return SpeedCoefficients.from_dataset(self.coefficients, length_m=self.length_m, g=self.gravity_m_s2)
 
     # -- xarray / NetCDF ----------------------------------------------------------------------
     def to_xarray(self):

@@ -12,7 +12,8 @@ significant amplitudes, zero-crossing periods and most-probable maxima, compared
 the deck are the ship's; the heave at the helideck point ``D = r_GD_S`` is
 ``z_D = heave + roll y_D - pitch x_D`` (the z-component of ``(roll, pitch, yaw) x r_GD``; pitch positive
 bow down); heave rate ``i w_e z_D``. The responses oscillate at the encounter frequency
-``w_e = w - w^2 U cos(beta) / g`` (zero-speed RAOs, :mod:`helideck.sea.deck`).
+``w_e = w - w^2 U cos(beta) / g``; the RAOs are the ship's at speed U (solved at ``w_e``,
+:mod:`helideck.sea.forward_speed`; at 0 kn the zero-speed table).
 
 **Compensation transfer function** ``C(w)``, the linearisation of
 :func:`helideck.control.compensation.compensation_reference` with a perfectly tracking servo:
@@ -191,9 +192,10 @@ def compensation_tf(omega: np.ndarray, model: CompensatorModel = CompensatorMode
     return c_att, c_h
 
 
-def deck_transfer(rao, omega: np.ndarray, beta: float, r_GD_S=(-28.0, 0.0, 3.5)) -> np.ndarray:
-    """(n_omega, 3) complex: roll [rad/m], pitch [rad/m], heave at the helideck [m/m] (small angles)."""
-    X = rao.interp(omega, np.full(np.size(omega), beta))  # (6, n)
+def deck_transfer(rao, omega: np.ndarray, beta: float, r_GD_S=(-28.0, 0.0, 3.5), speed_m_s: float = 0.0) -> np.ndarray:
+    """(n_omega, 3) complex: roll [rad/m], pitch [rad/m], heave at the helideck [m/m] (small angles), the
+    ship at ``speed_m_s``."""
+    X = rao.interp(omega, np.full(np.size(omega), beta), speed_m_s=speed_m_s)  # (6, n)
     x_D, y_D = float(r_GD_S[0]), float(r_GD_S[1])
     roll, pitch = X[3], X[4]
     heave = X[2] + roll * y_D - pitch * x_D
@@ -201,14 +203,14 @@ def deck_transfer(rao, omega: np.ndarray, beta: float, r_GD_S=(-28.0, 0.0, 3.5))
 
 
 def top_load_transfer(rao, omega: np.ndarray, beta: float, we: np.ndarray, c_h: np.ndarray,
-                      r_GD_S=(-28.0, 0.0, 3.5), height_m: float = 0.0) -> np.ndarray:
+                      r_GD_S=(-28.0, 0.0, 3.5), height_m: float = 0.0, speed_m_s: float = 0.0) -> np.ndarray:
     """(n_omega, 5) complex: what loads the compensated top, per metre of wave amplitude: the deck's roll and
     pitch [rad] (they tilt gravity in the base frame and the legs' geometry under the level top) and the
     acceleration of the top's centre in W [m/s^2]: horizontal, the deck point's (ship surge/sway plus
     ``(roll, pitch, yaw) x r_GD``) plus the lever ``(roll, pitch) x (0, 0, h)`` of the top ``h`` above
     the base, both not compensated by a 3-RPS; vertical, the residual heave ``z_D (1 - C_h)``. Small
-    angles, at the encounter frequencies ``we``."""
-    X = rao.interp(omega, np.full(np.size(omega), beta))  # (6, n)
+    angles, at the encounter frequencies ``we``, the ship at ``speed_m_s``."""
+    X = rao.interp(omega, np.full(np.size(omega), beta), speed_m_s=speed_m_s)  # (6, n)
     x_D, y_D, z_D = (float(v) for v in r_GD_S)
     roll, pitch, yaw = X[3], X[4], X[5]
     zl = z_D + float(height_m)
@@ -289,6 +291,11 @@ def operability(rao, hs_m, tz_s, prob, headings_rad, speeds_m_s, limit_set, *, m
         raise ParameterError("prob", "negative or zero total", ">= 0 with a positive sum")
     heads = np.atleast_1d(np.asarray(headings_rad, float))
     speeds = np.atleast_1d(np.asarray(speeds_m_s, float))
+    if hasattr(rao, "check_speed"):  # refused before anything runs: a speed or heading the RAO set lacks
+        for U in speeds:
+            rao.check_speed(float(U))
+        for b in heads:
+            rao.check_heading(float(b))
     w = np.linspace(0.15, 3.0, 600) if omega is None else np.asarray(omega, float)
     dw = np.gradient(w)
     S = pm_tz_spectra(w, hs, tz) if spectra is None else np.asarray(spectra, float)  # (n_ss, n_w)
@@ -327,8 +334,8 @@ def operability(rao, hs_m, tz_s, prob, headings_rad, speeds_m_s, limit_set, *, m
                    for ch in (*CHANNELS, "leg_stroke", "leg_speed", "leg_force")} for which in ("deck", "top")}
     rows = np.arange(n_ss)
     for j, b in enumerate(heads):
-        Hd = deck_transfer(rao, w, b, r_GD_S)  # (n_w, 3)
         for v_i, U in enumerate(speeds):
+            Hd = deck_transfer(rao, w, b, r_GD_S, speed_m_s=U)  # (n_w, 3)
             we = encounter_frequency(w, U, b)
             H4 = np.column_stack([Hd, 1j * we * Hd[:, 2]])
             m0d, m2d = _moments(S, np.abs(H4) ** 2, we, dw)
@@ -369,7 +376,7 @@ def operability(rao, hs_m, tz_s, prob, headings_rad, speeds_m_s, limit_set, *, m
                 out["top"]["leg_speed"]["m2"][:, j, v_i] = m2v[:, kv]
                 if force_model is not None:
                     F0, Gf, h_top, m_leg = force_model
-                    U = top_load_transfer(rao, w, b, we, c_h, r_GD_S, h_top)  # (n_w, 5)
+                    U = top_load_transfer(rao, w, b, we, c_h, r_GD_S, h_top, speed_m_s=speeds[v_i])  # (n_w, 5)
                     # the payload's share, plus the moving leg mass (rod, nut, and for a drive with one
                     # its reflected rotor inertia) accelerated along the leg: m_leg x d2L/dt2
                     Fw = U @ np.asarray(Gf, float).T - float(m_leg) * (we ** 2)[:, None] * Lw  # (n_w, 3 legs)

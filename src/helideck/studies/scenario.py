@@ -62,6 +62,19 @@ class ShipCfg(_Strict):
     helideck_z_m: float = Field(3.5, ge=-20, le=50)
     scale: float = Field(1.0, gt=0, le=1, description="model scale: lengths x scale, times x sqrt(scale) (Froude)")
     roll_damping_ratio: float | None = Field(None, ge=0, le=0.5, description="re-solve the RAOs with this roll damping (fraction of critical); default as shipped")
+    roll_damping_model: Literal["constant", "ikeda"] = Field(
+        "constant", description="'constant': the RAO set's (or roll_damping_ratio's) fraction of critical; 'ikeda': "
+        "Ikeda's components (friction, hull lift, wave with its speed factor, bilge keels), linearised per sea state")
+    bilge_keel_breadth_m: float | None = Field(None, gt=0, le=2, description="bilge keels of this breadth, at the "
+                                               "turn of the bilge over 25 % of the length (with roll_damping_model 'ikeda')")
+
+    @model_validator(mode="after")
+    def _damping(self) -> "ShipCfg":
+        if self.roll_damping_model == "ikeda" and self.roll_damping_ratio is not None:
+            raise ValueError("ship.roll_damping_ratio is for roll_damping_model = 'constant' (Ikeda's model computes the damping)")
+        if self.bilge_keel_breadth_m is not None and self.roll_damping_model != "ikeda":
+            raise ValueError("ship.bilge_keel_breadth_m is used with roll_damping_model = 'ikeda'")
+        return self
 
 
 class SeaCfg(_Strict):

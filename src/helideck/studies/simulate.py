@@ -46,7 +46,7 @@ from helideck.plants.result import SimResult
 from helideck.sea.deck import DeckMotionRecord, HelideckLocation, SeaStateSpec, sea_state_deck_motion
 from helideck.sea.mru import MRUSpec, sample
 from helideck.studies.limits import LimitReport, evaluate_limits, load_limit_set, motion_statistics
-from helideck.studies.scenario import Scenario
+from helideck.studies.scenario import KNOT_M_S, Scenario
 from helideck.studies.touchdown import scaled_defaults
 from helideck.studies.track import TrackSpec, run_track
 
@@ -188,7 +188,29 @@ def prepare(sc: Scenario, *, design: Design | None = None, actuator=None) -> Pre
         rao = load_netcdf(p) if p.suffix.lower() == ".nc" else load_csv(p)
     if sc.ship.roll_damping_ratio is not None:
         rao = with_roll_damping(rao, sc.ship.roll_damping_ratio)
+    check_rao_covers(rao, sc.ship.speed_kn, sc.ship.heading_deg)
+    if sc.ship.roll_damping_model == "ikeda":
+        missing = [k for k in ("hull_length_m", "hull_beam_m", "hull_draft_m", "hull_kg_m") if k not in rao.attrs]
+        if missing or rao.coefficients is None:
+            raise ConfigError("ship.roll_damping_model", "ikeda", "an RAO set with its coefficients and hull attributes",
+                              f"missing {', '.join(missing) or 'coefficients'}")
     return Prepared(sc, design, act, act, deck_mass, legs, heli, parked, limit_set, sea, rao)
+
+
+def check_rao_covers(rao, speed_kn: float, heading_deg: float, *, speed_key: str = "ship.speed_kn",
+                     heading_key: str = "ship.heading_deg") -> None:
+    """ConfigError (before anything runs) for a speed beyond the RAO set's range or a heading it lacks."""
+    umax = rao.max_speed_m_s() if hasattr(rao, "max_speed_m_s") else None
+    if speed_kn > 0.0 and umax is None:
+        raise ConfigError(speed_key, speed_kn, "0 kn for this RAO set",
+                          "it has no hydrodynamic coefficients (a zero-speed table, e.g. a CSV file)")
+    if umax is not None and speed_kn * KNOT_M_S > umax * (1 + 1e-12):
+        raise ConfigError(speed_key, speed_kn, f"<= {umax / KNOT_M_S:.3g} kn, the RAO set's speed range "
+                          f"(Froude number 0.4 for L = {rao.length_m:g} m)")
+    try:
+        rao.check_heading(math.radians(heading_deg))
+    except ParameterError as e:
+        raise ConfigError(heading_key, heading_deg, e.limit) from None
 
 
 def with_roll_damping(rao, zeta: float):
@@ -199,10 +221,17 @@ def with_roll_damping(rao, zeta: float):
     if rao.coefficients is None:
         raise ConfigError("ship.roll_damping_ratio", zeta, "used with an RAO set that carries its coefficients "
                           "(the shipped one does; a CSV table does not)")
+    from helideck.sea.bem import roll_viscous_damping
+
     X = compute_raos(rao.coefficients, roll_damping_ratio=zeta)
     attrs = dict(rao.attrs)
     attrs.update({"roll_damping_ratio": float(zeta), "roll_damping_source": "scenario ship.roll_damping_ratio"})
-    return RAOSet(rao.omega, rao.wave_direction, X, attrs, rao.coefficients)
+    coef = rao.coefficients.copy(deep=True)
+    if "viscous_damping" in coef:  # the forward-speed responses use the same roll damping
+        bv = np.array(coef["viscous_damping"].values, float)
+        bv[3, 3] = roll_viscous_damping(coef, zeta)
+        coef["viscous_damping"] = (coef["viscous_damping"].dims, bv)
+    return RAOSet(rao.omega, rao.wave_direction, X, attrs, coef)
 
 
 def _deck_record(pp: Prepared, duration_s: float) -> tuple[DeckMotionRecord, float]:
@@ -223,8 +252,20 @@ def _deck_record(pp: Prepared, duration_s: float) -> tuple[DeckMotionRecord, flo
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SeaStateWarning)
+        roll_model = None
+        if sc.ship.roll_damping_model == "ikeda":
+            from helideck.sea.roll_damping import BilgeKeels, HullParticulars, RollDampingModel
+
+            try:
+                hull = HullParticulars.wigley(pp.rao.attrs)
+            except KeyError as e:
+                raise ConfigError("ship.roll_damping_model", "ikeda", "an RAO set whose attributes describe its hull",
+                                  f"missing {e}") from None
+            keels = (BilgeKeels.on_wigley(hull, sc.ship.bilge_keel_breadth_m)
+                     if sc.ship.bilge_keel_breadth_m is not None else None)
+            roll_model = RollDampingModel(hull, keels)
         rec = sea_state_deck_motion(pp.sea, sc.heading_rad, sc.speed_m_s, full_T, full_rate, sc.sea.seed,
-                                    rao=pp.rao, location=loc)
+                                    rao=pp.rao, location=loc, roll_damping=roll_model)
     if k != 1.0:
         rec = DeckMotionRecord(
             t=rec.t * ts, eta=rec.eta * k, ship=rec.ship * np.r_[k, k, k, 1, 1, 1], ship_dot=rec.ship_dot
@@ -363,9 +404,10 @@ def _metrics(pp: Prepared, rec, t, base_pose, run: SimResult, cr, mru, k) -> dic
     deck_vz = np.gradient(base_pose[:nrun, 2], run.t)
     d_roll, d_pitch = base_pose[:nrun, 3], base_pose[:nrun, 4]
     top_roll, top_pitch, top_vz = _top_motion(run, run.t)
-    # decimate to 20 Hz for the windowed criteria (the motion is band-limited well below 10 Hz)
-    step = max(1, int(round(0.05 / sc.plant.dt_s)))
-    sl = np.flatnonzero(sel)[::step]
+    # the windowed criteria at the plant rate, like the summary's statistics (issue 16: a 20 Hz decimation
+    # without an anti-alias filter missed the peaks: 0.1246 deg in the limit table against 0.190 deg in the
+    # summary for the same record)
+    sl = np.flatnonzero(sel)
     lim_deck = evaluate_limits(run.t[sl], d_roll[sl], d_pitch[sl], heave_rate_m_s=deck_vz[sl], limit_set=pp.limit_set)
     lim_top = evaluate_limits(run.t[sl], top_roll[sl], top_pitch[sl], heave_rate_m_s=top_vz[sl], limit_set=pp.limit_set)
     M_deck = motion_statistics(tt, d_roll[sel], d_pitch[sel], deck_vz[sel])
@@ -481,6 +523,7 @@ def _metrics(pp: Prepared, rec, t, base_pose, run: SimResult, cr, mru, k) -> dic
         "completed": flag_ok,
         "mru": {"samples": int(mru.t_s.size), "valid_fraction": float(mru.valid.mean()),
                 "heave_sigma_m": float(mru.heave_sigma_m)},
+        "ship": {"response": rec.inputs.get("ship_response"), "roll_damping": rec.inputs.get("roll_damping")},
         "_limits_deck": lim_deck, "_limits_top": lim_top,
     }
 
