@@ -23,3 +23,17 @@ def cpu_name() -> str:
     except OSError:
         pass
     return platform.processor() or platform.machine() or "unknown"
+
+
+def best(fn, repeats: int, *, warm: bool = True) -> float:
+    """The best wall time [s] of ``repeats`` calls of ``fn`` (after one warm-up call when ``warm``)."""
+    import time
+
+    if warm:
+        fn()
+    ts = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t)
+    return min(ts)

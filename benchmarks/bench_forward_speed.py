@@ -26,25 +26,14 @@ import math
 import os
 import platform
 import sys
-import time
 
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from _machine import cpu_name, pin_one_core  # noqa: E402
+from _machine import best, cpu_name, pin_one_core  # noqa: E402
 
 KN = 1852.0 / 3600.0
-
-
-def best(fn, repeats: int) -> float:
-    fn()
-    ts = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t)
-    return min(ts)
 
 
 def main(argv=None) -> int:

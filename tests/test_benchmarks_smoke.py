@@ -79,3 +79,19 @@ def test_bench_optimise_quick_runs():
         assert e["ms_per_evaluation"] > 0 and e["ratio_scalar_over_ours"] > 0 and e["envelope_poses"] > 0
         n = res[f"nsga2_{name}"]
         assert n["evaluations"] >= n["population"] and n["wall_s"] > 0
+
+
+@pytest.mark.long  # make test-long (issue 20: the suite's time)
+def test_bench_forward_speed_quick_runs(tmp_path):
+    """Issue 16's figures: the forward-speed set's cost per speed, interp at speed vs the table, and the
+    equivalent roll damping per sea state (with its iterations and the zeta table)."""
+    out = tmp_path / "bfs.json"
+    p = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_forward_speed.py"), "--quick", "--json", str(out)],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    res = json.loads(out.read_text())
+    assert res["forward_speed_set_s"] > 0 and res["set_points"] == 40 * 24
+    assert res["interp_4000_at_10kn_s"] > 0 and res["interp_4000_at_0kn_s"] > 0
+    for r in res["roll_damping"].values():
+        assert r["iterations"] >= 1 and 0.005 < r["zeta_equivalent"] < 0.3
+    assert [row["hs_m"] for row in res["zeta_table"]] == [1.0, 2.0, 3.25, 4.5, 6.0]
