@@ -15,13 +15,12 @@ import warnings
 import os
 import platform
 import sys
-import time
 
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from _machine import cpu_name, pin_one_core  # noqa: E402
+from _machine import best as _best, cpu_name, pin_one_core  # noqa: E402
 from scipy.optimize import fsolve  # noqa: E402
 
 from helideck.kinematics import ExactKinematics  # noqa: E402
@@ -32,12 +31,8 @@ from helideck.params import load_preset  # noqa: E402
 
 
 def best(fn, repeats: int) -> float:
-    ts = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t)
-    return min(ts)
+    """Best of ``repeats`` calls, no warm-up call (the callers warm up themselves)."""
+    return _best(fn, repeats, warm=False)
 
 
 def main() -> int:

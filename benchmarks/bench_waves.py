@@ -30,7 +30,6 @@ import json
 import os
 import platform
 import sys
-import time
 import warnings
 from functools import partial
 
@@ -38,7 +37,7 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from _machine import cpu_name, pin_one_core  # noqa: E402
+from _machine import best as _best, cpu_name, pin_one_core  # noqa: E402
 
 from helideck.sea.spectra import SeaStateWarning, jonswap  # noqa: E402
 from helideck.sea.waves import (  # noqa: E402
@@ -54,12 +53,8 @@ SPEC = partial(jonswap, hs=4.0, tp=9.0, gamma=3.3)  # T_p / sqrt(H_s) = 4.5: DNV
 
 
 def best(fn, repeats: int) -> float:
-    ts = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t)
-    return min(ts)
+    """Best of ``repeats`` calls, no warm-up call (the callers warm up themselves)."""
+    return _best(fn, repeats, warm=False)
 
 
 def naive_numpy(omega, amp, phase, t, H=None):
